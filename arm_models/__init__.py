@@ -1,0 +1,1 @@
+"""Musculoskeletal arm models over MuJoCo (built with ``dm_control.mjcf``)."""
