@@ -1,0 +1,125 @@
+"""The controller interface and registry.
+
+A controller is sampled: every ``sample_time`` seconds the runner hands it an
+``Observation`` (what it may measure) and a ``ReferenceSample`` (the desired trajectory of
+its controlled joints) and applies the returned command vector, held until the next
+sample. Commands are either per-muscle excitations or one signed virtual command per
+joint; the protocol's excitation mapping turns them into muscle excitations. Controllers
+know nothing of the engine, the sinks or the protocol file: they get plain arrays and a
+``ControllerContext`` describing the arm (names, the nominal model they may use).
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from ..registry import Registry
+
+#: Output-feedback controllers see only the measured angles of their joints.
+OBSERVES_JOINT_ANGLE = "joint_angle"
+#: Model-based controllers see the full plant state (labelled as such in results).
+OBSERVES_FULL_STATE = "full_state"
+
+
+@dataclass(frozen=True)
+class ControllerContext:
+    """What a controller knows about the arm it drives.
+
+    Attributes:
+        joints: controlled joints (a subset of the arm's free joints), e.g. ``("r_elbow_flex",)``.
+        muscles: all muscles of the arm, in engine order.
+        sample_time: controller period (s).
+        command_kind: ``"muscle"`` (one excitation per muscle) or ``"joint"`` (one signed
+            virtual command per controlled joint, split by the excitation mapping).
+        nominal: the controller's own nominal model description (an
+            ``arm_models.arm26.Arm26Spec`` and muscle-model name for model-based controllers);
+            never the plant's objects, so the plant may differ.
+        extras: anything else a specific controller documents it needs.
+    """
+
+    joints: tuple[str, ...]
+    muscles: tuple[str, ...]
+    sample_time: float
+    command_kind: str = "muscle"
+    nominal: Any = None
+    muscle_model: str = "thelen"
+    extras: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One sample of what the controller measures.
+
+    ``q`` is always present (measured angles of the controlled joints, rad, after the sensor
+    model). The full-state fields are ``None`` for output-feedback controllers.
+    ``applied`` is the command the runner actually applied over the previous period (after
+    saturation), which output-feedback adaptive laws need.
+    """
+
+    t: float
+    q: np.ndarray
+    applied: np.ndarray
+    q_all: np.ndarray | None = None  # every free joint, rad (full state only)
+    qdot_all: np.ndarray | None = None
+    activation: np.ndarray | None = None
+    fiber_length: np.ndarray | None = None
+    tendon_force: np.ndarray | None = None
+    excitation: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class ReferenceSample:
+    """Desired angle (rad) of each controlled joint and its first two time derivatives."""
+
+    r: np.ndarray
+    rdot: np.ndarray
+    rddot: np.ndarray
+
+
+class Controller(abc.ABC):
+    """A sampled controller. Subclasses set the class attributes and implement ``compute``."""
+
+    name: ClassVar[str]
+    description: ClassVar[str]
+    observes: ClassVar[str] = OBSERVES_JOINT_ANGLE
+    #: The command kinds this controller can emit ("muscle", "joint").
+    command_kinds: ClassVar[tuple[str, ...]] = ("muscle",)
+
+    def __init__(self, params: Mapping[str, Any], context: ControllerContext):
+        self.params = dict(params)
+        self.context = context
+
+    @property
+    def command_names(self) -> tuple[str, ...]:
+        """Names of the command vector's entries (muscles or joints)."""
+        if self.context.command_kind == "joint":
+            return self.context.joints
+        return self.context.muscles
+
+    def reset(self, obs: Observation, ref: ReferenceSample) -> None:
+        """Called once before the first sample (t = 0)."""
+
+    @abc.abstractmethod
+    def compute(self, obs: Observation, ref: ReferenceSample) -> np.ndarray:
+        """The command for the next period (excitations in [0, 1] or virtual commands in [-1, 1])."""
+
+    def internals(self) -> Mapping[str, float]:
+        """Internal signals to record this sample (``controller.<name>.<key>`` columns)."""
+        return {}
+
+    def metrics(self) -> Mapping[str, Any]:
+        """Extra controller-specific metrics for ``metrics.json`` (at the end of a run)."""
+        return {}
+
+
+CONTROLLERS: Registry[type[Controller]] = Registry("controller")
+
+
+def register_controller(cls: type[Controller]) -> type[Controller]:
+    """Class decorator adding a controller to ``CONTROLLERS`` under ``cls.name``."""
+    CONTROLLERS.add(cls.name, cls)
+    return cls
