@@ -1,0 +1,101 @@
+"""Shared helpers for the OpenSim 4.6 reference scripts (run with /work/osim-venv, not the project venv).
+
+These scripts need the ``opensim`` Python package (cp311 wheel from PyPI); the project itself
+never imports OpenSim. Every script takes ``--model`` (path to Arm26 ``arm26.osim``) and
+``--out`` (output folder, default ``tests/data/opensim_extra``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from pathlib import Path
+
+import opensim as osim
+
+MUSCLES: tuple[str, ...] = ("TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA")
+SHOULDER: str = "r_shoulder_elev"
+ELBOW: str = "r_elbow_flex"
+REPO_ROOT: Path = Path(__file__).resolve().parents[2]
+DEFAULT_MODEL: Path = Path("/work/shared/reference/arm26.osim")
+DEFAULT_OUT: Path = REPO_ROOT / "tests" / "data" / "opensim_extra"
+
+# Properties copied from each Thelen2003Muscle onto its Millard2012EquilibriumMuscle replacement;
+# every other Millard property stays at OpenSim's default (damped fiber, fiber_damping 0.1,
+# default curves), as for the shipped reference files.
+MILLARD_COPIED: tuple[str, ...] = (
+    "max_isometric_force",
+    "optimal_fiber_length",
+    "tendon_slack_length",
+    "pennation_angle_at_optimal",
+    "max_contraction_velocity",
+    "activation_time_constant",
+    "deactivation_time_constant",
+)
+
+
+def parse_args(doc: str | None) -> argparse.Namespace:
+    """Parse the ``--model`` / ``--out`` options every script shares."""
+    parser = argparse.ArgumentParser(description=doc)
+    parser.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="arm26.osim path")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    return args
+
+
+def quiet_logs() -> None:
+    """Silence OpenSim's log below errors (missing .vtp meshes, file-format update notices)."""
+    osim.Logger.setLevelString("error")
+
+
+def deg(value: float) -> float:
+    """Degrees to radians, exactly as ``math.radians``."""
+    return math.radians(value)
+
+
+def load_thelen(model_path: Path) -> osim.Model:
+    """The Arm26 model as shipped (six Thelen2003Muscle)."""
+    return osim.Model(os.fspath(model_path))
+
+
+def load_millard(model_path: Path) -> osim.Model:
+    """Arm26 with each Thelen2003Muscle swapped for a Millard2012EquilibriumMuscle.
+
+    The replacement keeps the muscle's name and GeometryPath (path points and wraps) and the
+    properties in ``MILLARD_COPIED``; everything else is Millard's default.
+    """
+    model = osim.Model(os.fspath(model_path))
+    forces = model.updForceSet()
+    names = [forces.get(i).getName() for i in range(forces.getSize())]
+    if tuple(names) != MUSCLES:
+        raise ValueError(f"model {model_path}: force set {names}, expected exactly {MUSCLES}")
+    replacements = []
+    for name in MUSCLES:
+        thelen = osim.Thelen2003Muscle.safeDownCast(forces.get(name))
+        millard = osim.Millard2012EquilibriumMuscle()
+        millard.setName(name)
+        millard.set_path(thelen.get_path())
+        millard.setMaxIsometricForce(thelen.getMaxIsometricForce())
+        millard.setOptimalFiberLength(thelen.getOptimalFiberLength())
+        millard.setTendonSlackLength(thelen.getTendonSlackLength())
+        millard.setPennationAngleAtOptimalFiberLength(thelen.getPennationAngleAtOptimalFiberLength())
+        millard.setMaxContractionVelocity(thelen.getMaxContractionVelocity())
+        millard.set_activation_time_constant(thelen.get_activation_time_constant())
+        millard.set_deactivation_time_constant(thelen.get_deactivation_time_constant())
+        replacements.append(millard)
+    forces.clearAndDestroy()
+    for millard in replacements:
+        forces.adoptAndAppend(millard)  # ForceSet takes ownership; keeps the muscle order
+    model.finalizeConnections()
+    return model
+
+
+def load(model_kind: str, model_path: Path) -> osim.Model:
+    """``thelen`` (as shipped) or ``millard`` (swapped) Arm26."""
+    if model_kind == "thelen":
+        return load_thelen(model_path)
+    if model_kind == "millard":
+        return load_millard(model_path)
+    raise ValueError(f"model_kind {model_kind!r}: expected 'thelen' or 'millard'")
