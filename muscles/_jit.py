@@ -25,3 +25,50 @@ def kernel(fn: F) -> F:
     if _numba is None:
         return fn
     return _numba.njit(cache=True, nogil=True, fastmath=False)(fn)  # type: ignore[return-value]
+
+
+def invalidate_stale_caches(cache_dirs: list[str], source_dirs: list[str]) -> None:
+    """Drop numba's on-disk caches in ``cache_dirs`` when any source in ``source_dirs`` changed.
+
+    numba re-validates a cached function only against its own file, not against the
+    kernels it inlines from other modules; a fingerprint of every source file involved,
+    kept next to the caches, closes that gap.
+    """
+    import hashlib
+    import os
+
+    digest = hashlib.sha256()
+    for d in sorted(source_dirs):
+        for name in sorted(os.listdir(d)):
+            if name.endswith(".py"):
+                with open(os.path.join(d, name), "rb") as fh:
+                    digest.update(name.encode() + b"\0" + fh.read())
+    stamp = digest.hexdigest()
+    for d in cache_dirs:
+        cache = os.path.join(d, "__pycache__")
+        path = os.path.join(cache, "numba-sources.sha256")
+        try:
+            with open(path) as fh:
+                if fh.read().strip() == stamp:
+                    continue
+        except OSError:
+            pass
+        try:
+            os.makedirs(cache, exist_ok=True)
+            for name in os.listdir(cache):
+                if name.endswith((".nbi", ".nbc")):
+                    try:
+                        os.remove(os.path.join(cache, name))
+                    except OSError:
+                        pass
+            with open(path, "w") as fh:
+                fh.write(stamp)
+        except OSError:  # read-only install: numba then compiles in memory
+            pass
+
+
+if HAVE_NUMBA:
+    import os as _os
+
+    _here = _os.path.dirname(_os.path.abspath(__file__))
+    invalidate_stale_caches([_here], [_here])

@@ -328,61 +328,62 @@ def evaluate(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float, out: np
 
 @kernel
 def fiber_step(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float, h: float) -> float:
-    """Backward-Euler step of the fiber length: solve ``x = lf + h v(a, x, lmt)``.
+    """Backward-Euler step of the fiber length: the root of ``g(x) = x - lf - h v(a, x, lmt)``.
 
-    ``a`` and ``lmt`` are the values at the end of the step. The residual
-    ``g(x) = x - lf - h v(x)`` increases with x wherever the fiber-tendon unit is stable,
-    so the root is bracketed by ``lf`` and the explicit-Euler guess; Newton steps that
-    leave the bracket fall back to bisection.
+    ``a`` and ``lmt`` are the values at the end of the step. The first iterate is the
+    linearly implicit Euler step (one Newton step from ``lf``), usually within 1e-11 l0 of
+    the root after one more secant step. Secant steps are safeguarded by the bracket that
+    the sign of ``g`` builds up (``g`` increases with x wherever the fiber-tendon unit is
+    stable), with bisection when a step leaves it.
     """
+    return implicit_fiber_step(p, a, lf, lmt, vmt, h)
+
+
+@kernel
+def implicit_fiber_step(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float, h: float) -> float:
     lmin = p[T_MIN_FIBER_LENGTH]
+    lopt = p[P_OPTIMAL_FIBER_LENGTH]
+    tol = 1e-11 * lopt
     v0 = fiber_velocity(p, a, lf, lmt, vmt)
-    g0 = -h * v0
-    if g0 == 0.0:
+    if v0 == 0.0:
         return lf
-    x1 = lf + h * v0
-    if x1 < lmin:
-        x1 = lmin
-    g1 = x1 - lf - h * fiber_velocity(p, a, x1, lmt, vmt)
-    lo, glo, hi, ghi = lf, g0, x1, g1
-    if lo > hi:
-        lo, glo, hi, ghi = x1, g1, lf, g0
-    # Expand if the secant guess did not bracket the root (non-monotone region).
-    span = abs(x1 - lf) + 1e-9 * p[P_OPTIMAL_FIBER_LENGTH]
+    dx = 1e-7 * lopt if v0 > 0.0 else -1e-7 * lopt
+    slope = (fiber_velocity(p, a, lf + dx, lmt, vmt) - v0) / dx  # dv/dlf, < 0 when stable
+    gprime = 1.0 - h * slope
+    lo = -1e300
+    hi = 1e300
+    x_prev = lf
+    g_prev = -h * v0
+    if g_prev < 0.0:
+        lo = lf
+    else:
+        hi = lf
+    x = lf + h * v0 / gprime if gprime > 1e-3 else lf + h * v0
     for _ in range(60):
-        if glo <= 0.0 <= ghi:
-            break
-        if glo > 0.0:
-            lo = max(lo - span, lmin)
-            glo = lo - lf - h * fiber_velocity(p, a, lo, lmt, vmt)
-            if lo == lmin and glo > 0.0:
-                return lmin
+        if x <= lmin:
+            x = lmin
+        gx = x - lf - h * fiber_velocity(p, a, x, lmt, vmt)
+        if abs(gx) <= tol:
+            return x
+        if x == lmin and gx > 0.0:
+            return lmin  # the root lies at the floor: the fiber is held there
+        if gx < 0.0:
+            lo = max(lo, x)
         else:
-            hi = hi + span
-            ghi = hi - lf - h * fiber_velocity(p, a, hi, lmt, vmt)
-        span *= 2.0
-    x = hi if abs(ghi) < abs(glo) else lo
-    gx = ghi if abs(ghi) < abs(glo) else glo
-    tol = 1e-13 * p[P_OPTIMAL_FIBER_LENGTH]
-    for _ in range(50):
-        if gx == 0.0 or hi - lo < tol:
-            break
-        dx = 1e-8 * p[P_OPTIMAL_FIBER_LENGTH]
-        gp = (x + dx) - lf - h * fiber_velocity(p, a, x + dx, lmt, vmt)
-        slope = (gp - gx) / dx
-        xn = x - gx / slope if slope > 0.0 else 0.5 * (lo + hi)
-        if not (lo < xn < hi):
-            xn = 0.5 * (lo + hi)
-        gn = xn - lf - h * fiber_velocity(p, a, xn, lmt, vmt)
-        if gn > 0.0:
-            hi = xn
-        else:
-            lo = xn
-        step = abs(xn - x)
-        x, gx = xn, gn
-        if step < tol:
-            break
-    return max(x, lmin)
+            hi = min(hi, x)
+        denom = gx - g_prev
+        x_new = x - gx * (x - x_prev) / denom if denom != 0.0 else x
+        if x_new == x or not (lo < x_new < hi):
+            if lo > -1e299 and hi < 1e299:
+                x_new = 0.5 * (lo + hi)
+            else:
+                # no bracket yet: step on in the descent direction, doubling
+                x_new = x + 2.0 * (x - x_prev) if (x - x_prev) != 0.0 else x + h * v0
+        x_prev, g_prev = x, gx
+        if hi - lo <= tol:
+            return 0.5 * (lo + hi)
+        x = x_new
+    return x
 
 
 # --------------------------------------------------------------------------- equilibrium
