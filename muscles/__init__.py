@@ -1,6 +1,8 @@
 """Hill-type muscle models reimplemented from OpenSim (NumPy/SciPy only; no MuJoCo).
 
 * ``Thelen2003Muscle``: OpenSim's Thelen2003Muscle.
+* ``Millard2012EquilibriumMuscle``: OpenSim's Millard2012EquilibriumMuscle (``muscles.bezier``
+  holds its segmented quintic Bezier curves).
 * First-order activation dynamics (``muscles.activation``).
 * Static equilibrium (``MuscleModel.equilibrium``).
 
@@ -17,10 +19,13 @@ from .base import (
     properties_from_overrides,
     register_muscle_model,
 )
+from .millard2012 import Millard2012EquilibriumMuscle, Millard2012Properties
 from .properties import MuscleProperties
 from .thelen2003 import Thelen2003Muscle, Thelen2003Properties
 
 __all__ = [
+    "Millard2012EquilibriumMuscle",
+    "Millard2012Properties",
     "MuscleModel",
     "MuscleProperties",
     "MuscleQuantities",

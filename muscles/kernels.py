@@ -11,17 +11,20 @@ import math
 
 import numpy as np
 
-from . import thelen2003
+from . import millard2012, thelen2003
 from ._jit import kernel
 from .activation import activation_derivative, activation_step
 
 KIND_THELEN = 1
+KIND_MILLARD = 2
 
 
 @kernel
 def fiber_step(kind: int, p: np.ndarray, a: float, lf: float, lmt: float, vmt: float, h: float) -> float:
     if kind == KIND_THELEN:
         return thelen2003.fiber_step(p, a, lf, lmt, vmt, h)
+    if kind == KIND_MILLARD:
+        return millard2012.fiber_step(p, a, lf, lmt, vmt, h)
     return math.nan
 
 
@@ -29,6 +32,8 @@ def fiber_step(kind: int, p: np.ndarray, a: float, lf: float, lmt: float, vmt: f
 def fiber_velocity(kind: int, p: np.ndarray, a: float, lf: float, lmt: float, vmt: float) -> float:
     if kind == KIND_THELEN:
         return thelen2003.fiber_velocity(p, a, lf, lmt, vmt)
+    if kind == KIND_MILLARD:
+        return millard2012.fiber_velocity(p, a, lf, lmt, vmt)
     return math.nan
 
 
@@ -36,6 +41,8 @@ def fiber_velocity(kind: int, p: np.ndarray, a: float, lf: float, lmt: float, vm
 def tendon_force(kind: int, p: np.ndarray, a: float, lf: float, lmt: float, vmt: float) -> float:
     if kind == KIND_THELEN:
         return thelen2003.tendon_force(p, a, lf, lmt, vmt)
+    if kind == KIND_MILLARD:
+        return millard2012.tendon_force(p, a, lf, lmt, vmt)
     return math.nan
 
 
@@ -43,6 +50,8 @@ def tendon_force(kind: int, p: np.ndarray, a: float, lf: float, lmt: float, vmt:
 def evaluate(kind: int, p: np.ndarray, a: float, lf: float, lmt: float, vmt: float, out: np.ndarray) -> None:
     if kind == KIND_THELEN:
         thelen2003.evaluate(p, a, lf, lmt, vmt, out)
+    elif kind == KIND_MILLARD:
+        millard2012.evaluate(p, a, lf, lmt, vmt, out)
     else:
         out[:] = math.nan
 
@@ -51,6 +60,8 @@ def evaluate(kind: int, p: np.ndarray, a: float, lf: float, lmt: float, vmt: flo
 def equilibrium(kind: int, p: np.ndarray, a: float, lmt: float, vmt: float) -> float:
     if kind == KIND_THELEN:
         return thelen2003.equilibrium(p, a, lmt, vmt)
+    if kind == KIND_MILLARD:
+        return millard2012.equilibrium(p, a, lmt, vmt)
     return math.nan
 
 
