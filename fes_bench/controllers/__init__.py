@@ -1,0 +1,13 @@
+"""Controllers: the registry and the built-in ones (importing this registers them)."""
+
+from .base import (
+    CONTROLLERS,
+    Controller,
+    ControllerContext,
+    Observation,
+    ReferenceSample,
+    register_controller,
+)
+from . import open_loop, pid  # noqa: F401  (registration)
+
+__all__ = ["CONTROLLERS", "Controller", "ControllerContext", "Observation", "ReferenceSample", "register_controller"]

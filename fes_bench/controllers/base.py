@@ -89,8 +89,12 @@ class Controller(abc.ABC):
     #: The command kinds this controller can emit ("muscle", "joint").
     command_kinds: ClassVar[tuple[str, ...]] = ("muscle",)
 
-    def __init__(self, params: Mapping[str, Any], context: ControllerContext):
-        self.params = dict(params)
+    #: Optional dataclass of the parameters; when set, the protocol's ``controller.params``
+    #: is validated and converted to it (defaults filled) before the controller is built.
+    Params: ClassVar[type | None] = None
+
+    def __init__(self, params: Any, context: ControllerContext):
+        self.params = params if self.Params is not None else dict(params)
         self.context = context
 
     @property

@@ -1,0 +1,350 @@
+"""The ``fes-bench`` command line.
+
+Commands: ``run``, ``validate``, ``list``, ``geometry``, ``equilibrium``, ``compare``,
+``plot``, ``tremor-sweep``, ``study``. Bad input (a broken protocol, a missing file, an
+invalid option) prints a message naming the file, the key and what is allowed, and exits
+with code 2 -- never a traceback. ``--debug`` shows tracebacks of unexpected errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import warnings
+from pathlib import Path
+from typing import Callable, Sequence
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """Bad input on the command line or in a file: exit code 2 with this message."""
+
+
+def _quiet_imports() -> None:
+    # dm_control imports glfw, which warns when there is no display; rendering is not used.
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    warnings.filterwarnings("ignore", message=".*DISPLAY environment variable.*")
+    warnings.filterwarnings("ignore", category=UserWarning, module="glfw")
+
+
+def _progress_bar(enabled: bool, label: str):
+    if not enabled:
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=1000, desc=label, unit="‰", leave=False, bar_format="{l_bar}{bar}| {elapsed}<{remaining}")
+
+    def update(frac: float) -> None:
+        bar.n = int(frac * 1000)
+        bar.refresh()
+
+    return update, bar.close
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .config import load_protocol
+    from .results import run_folder, write_run
+    from .runner import run_protocol
+
+    proto = load_protocol(args.protocol, args.set)
+    folder = run_folder(proto, args.out)
+    show = sys.stderr.isatty() and not args.quiet and proto.simulation.duration > 2.0
+    update, close = _progress_bar(show, proto.name)
+    try:
+        result = run_protocol(proto, progress=update)
+    finally:
+        close()
+    write_run(result, folder)
+    rerun_mode = args.rerun or ("save" if proto.outputs.rerun else "off")
+    if rerun_mode != "off":
+        from .sinks.rerun import log_run_to_rerun
+
+        log_run_to_rerun(result, rerun_mode, folder)
+    if not args.quiet:
+        _print_summary(result, folder)
+    return EXIT_OK
+
+
+def _print_summary(result, folder: Path) -> None:
+    from .metrics import summary_rows
+
+    info = result.info
+    print(f"{result.protocol.name}: {info['simulated_time_s']:.3g} s simulated in {info['wall_time_s']:.3g} s "
+          f"({info['real_time_factor']:.0f}x real time) -> {folder}")
+    rows = summary_rows(result.metrics, result.protocol.controlled_joints)
+    if "tremor" in result.metrics:
+        for j, block in result.metrics["tremor"].items():
+            if isinstance(block, dict) and "band_power_deg2" in block:
+                rows.append((j, "tremor band power (deg^2)", f"{block['band_power_deg2']:.4g}"))
+                if block.get("reduction_percent") is not None:
+                    rows.append((j, "tremor reduction (%, dB)",
+                                 f"{block['reduction_percent']:.1f}, {block['reduction_db']:.1f}"))
+    if rows:
+        w0 = max(len(r[0]) for r in rows)
+        w1 = max(len(r[1]) for r in rows)
+        for j, name, value in rows:
+            print(f"  {j:<{w0}}  {name:<{w1}}  {value}")
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from .config import load_protocol
+    from .schema import ConfigError
+
+    status = EXIT_OK
+    for f in args.files:
+        try:
+            if _is_study(f):
+                from .studies import load_study
+
+                load_study(f, args.set)
+            else:
+                load_protocol(f, args.set)
+            print(f"{f}: ok")
+        except ConfigError as exc:
+            print(str(exc), file=sys.stderr)
+            status = EXIT_USAGE
+    return status
+
+
+def _is_study(path: str) -> bool:
+    from .config import read_yaml
+
+    try:
+        tree = read_yaml(path)
+    except Exception:
+        return False
+    return isinstance(tree, dict) and "base" in tree and "perturb" in tree
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from muscles import muscle_models
+
+    from .controllers import CONTROLLERS
+    from .signals import SIGNALS
+
+    def section(title: str, items: list[tuple[str, str]]) -> None:
+        print(f"{title}:")
+        width = max((len(n) for n, _ in items), default=0)
+        for n, d in items:
+            print(f"  {n:<{width}}  {d}")
+
+    section("muscle models", [(n, c.description) for n, c in sorted(muscle_models().items())])
+    section("arm models", [("arm26", "OpenSim Arm26: 2 DOF, 6 muscles over MuJoCo spatial tendons")])
+    section("controllers", [(n, c.description) for n, c in CONTROLLERS.items()])
+    section("reference signals", [(n, c.description) for n, c in SIGNALS.items()])
+    try:
+        from .tremor import TREMOR_MODELS
+
+        section("tremor models", [(n, c.description) for n, c in TREMOR_MODELS.items()])
+    except ImportError:
+        pass
+    root = _protocols_dir()
+    protos = []
+    if root is not None:
+        from .config import read_yaml
+
+        for f in sorted(root.rglob("*.yaml")):
+            try:
+                tree = read_yaml(f)
+                desc = (tree.get("description") or "").strip().split(". ")[0] if isinstance(tree, dict) else ""
+            except Exception:
+                desc = "(unreadable)"
+            protos.append((str(f.relative_to(root.parent)), desc[:100]))
+    section("shipped protocols", protos)
+    return EXIT_OK
+
+
+def _protocols_dir() -> Path | None:
+    for base in (Path.cwd(), Path(__file__).resolve().parent.parent):
+        if (base / "protocols").is_dir():
+            return base / "protocols"
+    return None
+
+
+def _read_postures(path: str):
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(path)
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"{path}: cannot read postures CSV: {exc}") from None
+    missing = [c for c in ("shoulder_rad", "elbow_rad") if c not in df]
+    if missing:
+        raise UsageError(f"{path}: missing column(s) {', '.join(missing)}; expected shoulder_rad, elbow_rad")
+    return df[["shoulder_rad", "elbow_rad"]].to_numpy(dtype=float)
+
+
+def cmd_geometry(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from arm_models.arm26 import compile_arm, default_spec
+
+    from .geometry import compare_geometry, geometry_table, plot_geometry
+
+    postures = _read_postures(args.postures)
+    arm = compile_arm(default_spec())
+    table = geometry_table(arm, postures)
+    table.to_csv(args.out, index=False)
+    print(f"wrote {len(table)} rows to {args.out}")
+    ref = None
+    if args.compare:
+        try:
+            ref = pd.read_csv(args.compare)
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"{args.compare}: cannot read reference CSV: {exc}") from None
+        cmp = compare_geometry(table, ref)
+        with pd.option_context("display.width", 160, "display.max_rows", 100, "display.float_format", "{:.3f}".format):
+            print(cmp.to_string(index=False))
+    if args.plot:
+        plot_geometry(table, ref, args.plot)
+        print(f"wrote {args.plot}")
+    return EXIT_OK
+
+
+def cmd_equilibrium(args: argparse.Namespace) -> int:
+    from .equilibrium import equilibrium_table
+
+    postures = _read_postures(args.postures)
+    try:
+        acts = [float(a) for a in args.activations.split(",") if a.strip()]
+    except ValueError:
+        raise UsageError(f"--activations {args.activations!r}: expected comma-separated numbers in [0, 1]") from None
+    if not acts or any(not 0 <= a <= 1 for a in acts):
+        raise UsageError(f"--activations {args.activations!r}: expected comma-separated numbers in [0, 1]")
+    table = equilibrium_table(args.muscle_model, postures, acts)
+    table.to_csv(args.out, index=False)
+    print(f"wrote {len(table)} rows to {args.out}")
+    return EXIT_OK
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import compare_runs
+
+    return compare_runs(args.run, args.other, plot=args.plot, signals=args.signals)
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from .plots import plot_run
+
+    for path in plot_run(args.run, args.out):
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
+def cmd_tremor_sweep(args: argparse.Namespace) -> int:
+    from .tremor import tremor_sweep
+
+    return tremor_sweep(args.protocol, args.frequencies, args.controllers, args.out, args.set, quiet=args.quiet)
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from .studies import run_study_cli
+
+    return run_study_cli(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fes-bench", description="Musculoskeletal simulation workbench for FES control.")
+    p.add_argument("--debug", action="store_true", help="show tracebacks of unexpected errors")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run a protocol")
+    r.add_argument("protocol")
+    r.add_argument("--out", help="run folder (default: outputs.folder of the protocol)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="override a protocol value, validated like the file (repeatable)")
+    r.add_argument("--rerun", metavar="MODE", help="spawn | connect[=ADDRESS] | save=RUN.rrd | off")
+    r.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    r.set_defaults(fn=cmd_run)
+
+    v = sub.add_parser("validate", help="check protocol or study files without running them")
+    v.add_argument("files", nargs="+")
+    v.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
+    v.set_defaults(fn=cmd_validate)
+
+    ls = sub.add_parser("list", help="registered models, controllers, signals and shipped protocols")
+    ls.set_defaults(fn=cmd_list)
+
+    g = sub.add_parser("geometry", help="MTU lengths and moment arms of an arm model on postures")
+    g.add_argument("arm", choices=["arm26"])
+    g.add_argument("--postures", required=True, help="CSV with shoulder_rad, elbow_rad")
+    g.add_argument("--out", required=True)
+    g.add_argument("--compare", help="reference CSV (OpenSim columns) to compare with")
+    g.add_argument("--plot", help="PNG of moment arms against angle")
+    g.set_defaults(fn=cmd_geometry)
+
+    e = sub.add_parser("equilibrium", help="static muscle equilibrium on postures and activations")
+    e.add_argument("arm", choices=["arm26"])
+    e.add_argument("--muscle-model", required=True, help="thelen | millard")
+    e.add_argument("--postures", required=True)
+    e.add_argument("--activations", required=True, help="comma-separated, e.g. 0.01,0.1,0.3")
+    e.add_argument("--out", required=True)
+    e.set_defaults(fn=cmd_equilibrium)
+
+    c = sub.add_parser("compare", help="compare two runs, or a run and an OpenSim reference CSV")
+    c.add_argument("run")
+    c.add_argument("other")
+    c.add_argument("--plot", help="PNG with the signals overlaid")
+    c.add_argument("--signals", nargs="*", help="column patterns to compare (default: all shared)")
+    c.set_defaults(fn=cmd_compare)
+
+    pl = sub.add_parser("plot", help="standard figures of a run (PNG)")
+    pl.add_argument("run")
+    pl.add_argument("--out", help="folder for the PNGs (default: the run folder)")
+    pl.set_defaults(fn=cmd_plot)
+
+    ts = sub.add_parser("tremor-sweep", help="tremor suppression against tremor frequency and controller")
+    ts.add_argument("protocol")
+    ts.add_argument("--frequencies", default="3:10:0.5", help="START:STOP:STEP in Hz (inclusive)")
+    ts.add_argument("--controllers", help="comma-separated controllers (default: the protocol's variants)")
+    ts.add_argument("--out", required=True, help="folder for sweep.csv and sweep.png")
+    ts.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
+    ts.add_argument("--quiet", action="store_true")
+    ts.set_defaults(fn=cmd_tremor_sweep)
+
+    st = sub.add_parser("study", help="parameter-perturbation robustness study")
+    st.add_argument("study")
+    st.add_argument("--out", required=True)
+    st.add_argument("--executor", default="local", help="local | dask | dask=tcp://HOST:8786")
+    st.add_argument("--workers", type=int, default=None, help="processes (local) or workers (dask LocalCluster)")
+    st.add_argument("--resume", action="store_true", help="skip runs already in DIR/runs.parquet")
+    st.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
+    st.add_argument("--record-worst", type=int, default=0, metavar="K", help="record the worst K runs to Rerun")
+    st.add_argument("--quiet", action="store_true")
+    st.set_defaults(fn=cmd_study)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    _quiet_imports()
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from .schema import ConfigError
+
+    try:
+        return int(args.fn(args) or 0)
+    except ConfigError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_USAGE
+    except UsageError as exc:
+        print(f"fes-bench {args.command}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - last line of defence: a message, not a traceback
+        if args.debug:
+            raise
+        from .engine import SimulationDiverged
+
+        kind = "simulation diverged" if isinstance(exc, SimulationDiverged) else type(exc).__name__
+        print(f"fes-bench {args.command}: {kind}: {exc}\n(run with --debug for a traceback)", file=sys.stderr)
+        return EXIT_FAILURE
+
+
+if __name__ == "__main__":
+    sys.exit(main())
