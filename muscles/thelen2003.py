@@ -397,6 +397,8 @@ def equilibrium(p: np.ndarray, a: float, lmt: float, vmt: float) -> float:
     iterations (OpenSim: 20; more costs nothing here and rescues hard starts). Returns NaN
     when it does not converge, the fiber floor when the fiber is at its lower bound.
     """
+    if not (math.isfinite(a) and math.isfinite(lmt) and math.isfinite(vmt)):
+        return math.nan
     ma = clamp_activation(p, a)
     tsl = p[P_TENDON_SLACK_LENGTH]
     ofl = p[P_OPTIMAL_FIBER_LENGTH]
