@@ -254,8 +254,12 @@ class SmoothSegmentedFunction:
             [[cx.shape[0], self.x0, self.x1, self.y0, self.y1, self.dydx0, self.dydx1],
              np.hstack([cx, cy]).ravel()]
         ).astype(np.float64)
-        packed.setflags(write=False)
-        object.__setattr__(self, "_packed", packed)
+        # Kept writable for the kernels (numba compiles read-only arrays separately);
+        # the public ``packed`` is a read-only view.
+        object.__setattr__(self, "_kernel_data", packed)
+        view = packed.view()
+        view.setflags(write=False)
+        object.__setattr__(self, "_packed", view)
 
     @property
     def n_segments(self) -> int:
@@ -263,7 +267,7 @@ class SmoothSegmentedFunction:
 
     @property
     def packed(self) -> np.ndarray:
-        """Flat layout read by the kernels (``curve_value(packed, 0, x)``)."""
+        """Flat layout read by the kernels (``curve_value(packed, 0, x)``), read-only."""
         return self._packed  # type: ignore[attr-defined]
 
     @property
@@ -278,7 +282,7 @@ class SmoothSegmentedFunction:
         xa = np.asarray(x, dtype=np.float64)
         flat = np.ascontiguousarray(xa.ravel())
         out = np.empty_like(flat)
-        _curve_many(np.ascontiguousarray(self.packed), flat, order, out)
+        _curve_many(self._kernel_data, flat, order, out)  # type: ignore[attr-defined]
         return out.reshape(xa.shape)
 
     def __call__(self, x: ArrayLike) -> np.ndarray:
@@ -299,7 +303,7 @@ class SmoothSegmentedFunction:
         flat = np.ascontiguousarray(np.clip(xa.ravel(), self.x0, self.x1))
         seg = np.empty(flat.size, dtype=np.int64)
         u = np.empty(flat.size)
-        _u_many(np.ascontiguousarray(self.packed), flat, seg, u)
+        _u_many(self._kernel_data, flat, seg, u)  # type: ignore[attr-defined]
         nodes, weights = np.polynomial.legendre.leggauss(5)
         full = np.array([self._segment_integral(i, 1.0, nodes, weights) for i in range(self.n_segments)])
         before = np.concatenate([[0.0], np.cumsum(full)])

@@ -379,6 +379,16 @@ def _dpennation_dlce(p: np.ndarray, lce: float) -> float:
 
 # --------------------------------------------------------------------------- velocity
 @kernel
+def _ieee_divide(num: float, den: float) -> float:
+    """num / den with C's IEEE result (+-inf, NaN) where numba and Python raise."""
+    if den != 0.0:
+        return num / den
+    if num == 0.0 or num != num:
+        return math.nan
+    return math.copysign(math.inf, num) * math.copysign(1.0, den)
+
+
+@kernel
 def _fiber_force(fiso: float, a: float, fal: float, fv: float, fpe: float, dlce_n: float, beta: float) -> float:
     """Active + elastic + damping fiber force (N), OpenSim ``calcFiberForce``."""
     return fiso * (a * fal * fv) + (fiso * fpe + fiso * beta * dlce_n)
@@ -654,7 +664,7 @@ def equilibrium(p: np.ndarray, a: float, lmt: float, vmt: float) -> float:
         dferr_dlce = dfmat_dlce - dft_dlce
         h = 1.0
         while abs(ferr) >= abs(ferr_prev):
-            delta = -h * ferr_prev / dferr_dlce
+            delta = _ieee_divide(-h * ferr_prev, dferr_dlce)  # inf when the unit is slack: lands on the floor
             if abs(delta) > SIGNIFICANT_REAL:
                 lce = lce_prev + delta
             else:
