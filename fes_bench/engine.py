@@ -135,18 +135,21 @@ def _advance(
     m_ptr, d_ptr, qpos, qvel, ctrl, ten_len, ten_vel,
     qadr, dadr, tendon_ids, act_ids, motor_ids,
     kinds, params, a, lf, force, lmt, vmt,
-    u, torque, nsteps, h, t0, out, row0, limits,
+    u, torque, nsteps, h, t0, out, row0, limits, record_every=1,
 ):
     """Advance ``nsteps`` physics steps; row ``row0 + k`` of ``out`` gets the state at t_k.
 
     ``u`` (rows >= nsteps) holds the applied excitations, ``torque`` the motor torques. If
-    ``u`` has ``nsteps + 1`` rows, the state after the last step is recorded too.
+    ``u`` has ``nsteps + 1`` rows, the state after the last step is recorded too. With
+    ``record_every = n > 1`` only every n-th state is recorded (row ``row0 + k // n``).
     Returns (status, step, index): status 0 when every state stayed finite and in range.
     """
     nm = a.shape[0]
     for k in range(nsteps):
         t = t0 + k * h
-        _record(out, row0 + k, t, qpos, qvel, qadr, dadr, u[k], a, lf, force, lmt, vmt, torque[k])
+        if k % record_every == 0:
+            _record(out, row0 + k // record_every, t, qpos, qvel, qadr, dadr, u[k], a, lf, force, lmt, vmt,
+                    torque[k])
         for i in range(nm):
             ctrl[act_ids[i]] = -force[i]
         for j in range(motor_ids.shape[0]):
@@ -157,10 +160,31 @@ def _advance(
         status, index = _check(qpos, qvel, qadr, dadr, params, lf, force, limits)
         if status != _OK:
             return status, k + 1, index
-    if u.shape[0] > nsteps:
-        _record(out, row0 + nsteps, t0 + nsteps * h, qpos, qvel, qadr, dadr, u[nsteps], a, lf, force,
-                lmt, vmt, torque[min(nsteps, torque.shape[0] - 1)])
+    if u.shape[0] > nsteps and nsteps % record_every == 0:
+        _record(out, row0 + nsteps // record_every, t0 + nsteps * h, qpos, qvel, qadr, dadr, u[nsteps], a, lf,
+                force, lmt, vmt, torque[min(nsteps, torque.shape[0] - 1)])
     return _OK, nsteps, 0
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _advance_batch(
+    m_ptrs, d_ptrs, qpos, qvel, ctrl, ten_len, ten_vel,
+    qadr, dadr, tendon_ids, act_ids, motor_ids,
+    kinds, params, a, lf, force, lmt, vmt,
+    u, torque, nsteps, h, t0, out, limits, record_every, status,
+):
+    """``_advance`` for every instance b (in parallel): MjData views come as typed lists."""
+    for i in numba.prange(m_ptrs.shape[0]):
+        b = np.int64(i)
+        code, step, index = _advance(
+            m_ptrs[b], d_ptrs[b], qpos[b], qvel[b], ctrl[b], ten_len[b], ten_vel[b],
+            qadr, dadr, tendon_ids, act_ids, motor_ids,
+            kinds, params[b], a[b], lf[b], force[b], lmt[b], vmt[b],
+            u[b], torque[b], nsteps, h, t0, out[b], 0, limits, record_every,
+        )
+        status[b, 0] = code
+        status[b, 1] = step
+        status[b, 2] = index
 
 
 class Engine:
@@ -333,3 +357,84 @@ class Engine:
         out = np.empty((nsteps + 1, len(self.columns)))
         self.advance(u, nsteps, out, 0, torque)
         return out
+
+
+class BatchEngine:
+    """Many instances of one arm structure, stepped together on all cores.
+
+    Each instance has its own compiled model (bodies may be perturbed: specs edited before
+    compiling; instances with equal specs share one ``MjModel``, which MuJoCo only reads while
+    stepping), its own ``MjData`` and muscle properties (a batch ``MuscleModel``). One compiled
+    call advances every instance over the whole excitation sequence, in parallel (numba
+    ``prange``, one thread per core).
+
+    Args:
+        arms: one compiled arm per instance (same joints, muscles and actuators).
+        muscles: a batch muscle model with ``batch_shape == (len(arms),)``.
+    """
+
+    def __init__(self, arms: Sequence[CompiledArm], muscles: MuscleModel,
+                 limits: DivergenceLimits = DivergenceLimits()):
+        if muscles.batch_shape != (len(arms),):
+            raise ValueError(f"muscle batch shape {muscles.batch_shape} does not match {len(arms)} arms")
+        self.single = [Engine(arm, _instance(muscles, b), limits) for b, arm in enumerate(arms)]
+        first = self.single[0]
+        for e in self.single[1:]:
+            if e.columns != first.columns or e.timestep != first.timestep:
+                raise ValueError("every instance of a batch needs the same joints, muscles and timestep")
+        self.columns = first.columns
+        self._limits = first._limits
+
+    @property
+    def size(self) -> int:
+        return len(self.single)
+
+    def reset(self, q, qdot=None, activation: Sequence[float] | float = 0.05) -> None:
+        for e in self.single:
+            e.reset(q, qdot, activation)
+
+    def run(self, excitation: np.ndarray, record_every: int = 1) -> np.ndarray:
+        """Open-loop run of every instance: ``excitation`` (N+1, M) or (B, N+1, M) in [0, 1].
+
+        Returns the recorded states, shape (B, N // record_every + 1, len(columns)). Raises
+        ``SimulationDiverged`` for the first diverged instance (the others completed).
+        """
+        B = self.size
+        u = np.asarray(excitation, dtype=np.float64)
+        if u.ndim == 2:
+            u = np.broadcast_to(u, (B,) + u.shape)
+        u = np.ascontiguousarray(u)
+        nsteps = u.shape[1] - 1
+        rows = nsteps // record_every + 1
+        out = np.empty((B, rows, len(self.columns)))
+        f = self.single[0]
+        L = numba.typed.List
+        datas = [e.data for e in self.single]
+        status = np.zeros((B, 3), dtype=np.int64)
+        torque = np.zeros((B, max(nsteps, 1), len(f.motor_names)))
+        _advance_batch(
+            np.array([e.model._address for e in self.single], dtype=np.int64),
+            np.array([d._address for d in datas], dtype=np.int64),
+            L([d.qpos for d in datas]), L([d.qvel for d in datas]), L([d.ctrl for d in datas]),
+            L([d.ten_length for d in datas]), L([d.ten_velocity for d in datas]),
+            f._qadr, f._dadr, f._tendons, f._acts, f._motors, f._kinds,
+            np.ascontiguousarray(np.stack([e._params for e in self.single])),
+            L([e.activation for e in self.single]), L([e.fiber_length for e in self.single]),
+            L([e.tendon_force for e in self.single]), L([e.mtu_length for e in self.single]),
+            L([e.mtu_velocity for e in self.single]),
+            u, torque, nsteps, f.timestep, 0.0, out, self._limits, record_every, status,
+        )
+        for b, e in enumerate(self.single):
+            e.time = status[b, 1] * e.timestep
+            e.data.time = e.time
+        bad = np.flatnonzero(status[:, 0] != _OK)
+        if bad.size:
+            b = int(bad[0])
+            e = self.single[b]
+            raise SimulationDiverged(e.time, f"instance {b}: " + e._describe(int(status[b, 0]), int(status[b, 2])))
+        return out
+
+
+def _instance(muscles: MuscleModel, b: int) -> MuscleModel:
+    """Instance ``b`` of a batch muscle model, as a single model."""
+    return type(muscles)(list(muscles.properties[b]))
