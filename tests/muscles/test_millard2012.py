@@ -2,9 +2,11 @@
 
 Reference: OpenSim 4.6 ``Model.equilibrateMuscles`` on Arm26 with each Thelen2003Muscle
 swapped for a Millard2012EquilibriumMuscle (``tests/data/arm26_equilibrium_opensim.csv``,
-rows ``model=millard``; provenance in ``tests/data/README.md``), and the equations of
-OpenSim's ``Millard2012EquilibriumMuscle.cpp`` (damped force balance, classic Hill inverse,
-rigid tendon, fiber clamping) checked against the curves of ``muscles.bezier``.
+rows ``model=millard``) and OpenSim 4.6's forward run of the same model
+(``tests/data/forward_elbow_slow_millard_opensim.csv``; provenance of both in
+``tests/data/README.md``), and the equations of OpenSim's ``Millard2012EquilibriumMuscle.cpp``
+(damped force balance, classic Hill inverse, rigid tendon, fiber clamping) checked against
+the curves of ``muscles.bezier``.
 """
 
 from __future__ import annotations
@@ -280,6 +282,39 @@ def test_fiber_clamped_at_its_floor() -> None:
     q = bra.evaluate(1.0, lmin, 1.02 * PROPS[5].tendon_slack_length + lmin, 0.0)
     assert q.fiber_velocity[0] > 0.0 and q.active_fiber_force[0] == 0.0
     assert q.passive_fiber_force[0] == pytest.approx(q.tendon_force[0], rel=1e-12)
+
+
+def test_fiber_velocity_matches_opensim_forward_run() -> None:
+    # OpenSim's forward run (``forward_elbow_slow_millard_opensim.csv``) records activation,
+    # fiber length and tendon force. The MTU length follows from them (tendon length from
+    # the inverse tendon curve, plus the fiber along the tendon), and the damped model's
+    # fiber velocity depends on lengths and activation only: it must match OpenSim's
+    # dl_f/dt, here the central difference of the 1 kHz samples (every 10 ms).
+    df = pd.read_csv(DATA / "forward_elbow_slow_millard_opensim.csv")
+    t = df["time"].to_numpy()
+    k = np.arange(1, len(t) - 1, 10)
+    a = np.stack([df[f"{p.name}.activation"].to_numpy() for p in PROPS], axis=1)
+    lf = np.stack([df[f"{p.name}.fiber_length"].to_numpy() for p in PROPS], axis=1)
+    fse = np.stack([df[f"{p.name}.tendon_force"].to_numpy() for p in PROPS], axis=1)[k] / F0
+    assert fse.min() > 0.01  # taut tendons: the inverse is well conditioned
+    tendon_n = 1.0 + 0.049 * fse
+    for _ in range(40):  # Newton on each tendon curve (convex, monotone: converges)
+        for j, p in enumerate(PROPS):
+            c = p.curves().tendon_force_length
+            tendon_n[:, j] -= (c(tendon_n[:, j]) - fse[:, j]) / c.derivative(tendon_n[:, j])
+    height = L0 * np.sin([p.pennation_angle_at_optimal for p in PROPS])
+    lmt = tendon_n * [p.tendon_slack_length for p in PROPS] + np.sqrt(lf[k] ** 2 - height**2)
+    v = MODEL.fiber_velocity(a[k], lf[k], lmt)
+    v_opensim = (lf[k + 1] - lf[k - 1]) / (t[k + 1] - t[k - 1])[:, None]
+    assert np.abs(v_opensim).max() > 0.1  # m/s: the fibers really move
+    err = np.abs(v - v_opensim)
+    # Central differences of linearly resampled output err by ~h^2 |d3 l_f/dt3| / 6, up to
+    # ~1.5e-4 m/s at the fastest elbow motion, and more across the kinks of OpenSim's TRI
+    # wrapping path (6.6e-4 m/s once: TRIlong at 100 deg). Where the motion is smooth the
+    # agreement is the model's own (measured median 4e-7 m/s).
+    assert err.max() < 1e-3
+    assert np.percentile(err, 99) < 1.5e-4
+    assert np.median(err) < 1e-5
 
 
 def test_equilibrium_with_mtu_velocity_shares_it_by_stiffness() -> None:
