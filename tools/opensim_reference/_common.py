@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import opensim as osim
@@ -35,9 +36,13 @@ MILLARD_COPIED: tuple[str, ...] = (
 )
 
 
-def parse_args(doc: str | None) -> argparse.Namespace:
-    """Parse the ``--model`` / ``--out`` options every script shares."""
-    parser = argparse.ArgumentParser(description=doc)
+def parse_args(
+    doc: str | None, add_arguments: Callable[[argparse.ArgumentParser], None] | None = None
+) -> argparse.Namespace:
+    """Parse the ``--model`` / ``--out`` options every script shares, plus the script's own."""
+    parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    if add_arguments is not None:
+        add_arguments(parser)
     parser.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="arm26.osim path")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     args = parser.parse_args()
@@ -99,3 +104,25 @@ def load(model_kind: str, model_path: Path) -> osim.Model:
     if model_kind == "millard":
         return load_millard(model_path)
     raise ValueError(f"model_kind {model_kind!r}: expected 'thelen' or 'millard'")
+
+
+def pin_one_core() -> None:
+    """Run on a single CPU (the lowest one allowed), so wall times are one-thread figures."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+# Where OpenSim's Arm26 MTU length jumps in the shoulder angle (wrap solution switches), from
+# wrap_jumps.py at 0.01 deg resolution; the same at every elbow angle. (muscle, from, to) in deg.
+SHOULDER_PATH_JUMPS_DEG: tuple[tuple[str, float, float], ...] = (
+    ("BIClong", -78.44, -78.41),
+    ("TRIlong", -16.60, -16.51),
+    ("BIClong", 29.50, 29.64),
+    ("BIClong", 31.27, 31.28),
+    ("TRIlong", 41.61, 41.62),
+    ("TRIlong", 70.82, 70.83),
+    ("TRIlong", 113.01, 113.17),
+    ("TRIlong", 117.80, 117.81),
+    ("TRIlong", 144.59, 144.60),
+)
