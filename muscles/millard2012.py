@@ -193,15 +193,15 @@ class Millard2012Properties(MuscleProperties):
         if self.fiber_curviness is None:
             e0, e1 = self.fiber_strain_at_zero_force, self.fiber_strain_at_one_norm_force
             return 0.2, 2.0 / (e1 - e0), 0.75
-        return (float(self.fiber_stiffness_at_low_force), float(self.fiber_stiffness_at_one_norm_force),  # type: ignore[arg-type]
-                float(self.fiber_curviness))
+        given = (self.fiber_stiffness_at_low_force, self.fiber_stiffness_at_one_norm_force, self.fiber_curviness)
+        return tuple(float(v) for v in given)  # type: ignore[return-value,arg-type]
 
     def _tendon_optional_in_use(self) -> tuple[float, float, float]:
         """(stiffness at one norm force, norm force at toe end, curviness)."""
         if self.tendon_curviness is None:
             return 1.375 / self.tendon_strain_at_one_norm_force, 2.0 / 3.0, 0.5
-        return (float(self.tendon_stiffness_at_one_norm_force), float(self.tendon_norm_force_at_toe_end),  # type: ignore[arg-type]
-                float(self.tendon_curviness))
+        given = (self.tendon_stiffness_at_one_norm_force, self.tendon_norm_force_at_toe_end, self.tendon_curviness)
+        return tuple(float(v) for v in given)  # type: ignore[return-value,arg-type]
 
     def curves(self) -> MillardCurves:
         """The five curves, built as OpenSim's ``extendFinalizeFromProperties`` does."""
@@ -245,6 +245,7 @@ class Millard2012Properties(MuscleProperties):
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> None:
+        """Raise ``ValueError`` naming the muscle and property (OpenSim's and its factory's checks)."""
         super().validate()
         fail = self._bad
         if not isinstance(self.ignore_tendon_compliance, bool):
@@ -298,7 +299,8 @@ class Millard2012Properties(MuscleProperties):
         con_at, ecc_at = self._fv_end_slopes_in_use()
         checks = [
             (fmax > 1.0, "max_eccentric_velocity_force_multiplier", "must be > 1"),
-            (SQRT_EPS <= self.concentric_slope_near_vmax < 1.0, "concentric_slope_near_vmax", "must be in [1.49e-8, 1)"),
+            (SQRT_EPS <= self.concentric_slope_near_vmax < 1.0, "concentric_slope_near_vmax",
+             "must be in [1.49e-8, 1)"),
             (0.0 <= con_at < self.concentric_slope_near_vmax, "concentric_slope_at_vmax",
              "must be in [0, concentric_slope_near_vmax)"),
             (self.isometric_slope > 1.0, "isometric_slope", "must be > 1"),

@@ -36,9 +36,10 @@ COPIED = (
 
 def arm26_properties(**overrides: object) -> list[Millard2012Properties]:
     osim = read_osim(ROOT / "arm_models" / "data" / "arm26.osim")
+    copied = [{k: m.properties[k] for k in COPIED} for m in osim.muscles]
     return [
-        Millard2012Properties(name=m.name, **{k: m.properties[k] for k in COPIED}, **overrides)  # type: ignore[arg-type]
-        for m in osim.muscles
+        Millard2012Properties(name=m.name, **c, **overrides)  # type: ignore[arg-type]
+        for m, c in zip(osim.muscles, copied)
     ]
 
 
