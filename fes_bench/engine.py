@@ -31,6 +31,8 @@ from typing import Mapping, Sequence
 import mujoco
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 from arm_models.arm26 import CompiledArm
 from muscles import MuscleModel
@@ -82,37 +84,80 @@ class SimulationDiverged(RuntimeError):
         super().__init__(f"simulation diverged at t = {time:.6g} s: {what}")
 
 
+@intrinsic
+def _as_float_ptr(typingctx, address):
+    """An int64 address as a ``float64*`` (MjData arrays are mjtNum = double)."""
+    sig = types.CPointer(types.float64)(address)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+    return sig, codegen
+
+
+# Layout of the int64 ``idx`` vector handed to the kernels: a header of sizes, then index lists.
+_H_NJ, _H_NM, _H_NMOT, _H_NQ, _H_NV, _H_NU, _H_NTEN = range(7)
+_H_SIZE = 7
+# Rows of the float64 ``state`` array (per muscle).
+S_ACTIVATION, S_FIBER_LENGTH, S_TENDON_FORCE, S_MTU_LENGTH, S_MTU_VELOCITY = range(5)
+# Slots of the int64 ``addr`` vector.
+_A_MODEL, _A_DATA, _A_QPOS, _A_QVEL, _A_CTRL, _A_TEN_LENGTH, _A_TEN_VELOCITY = range(7)
+
+
 @numba.njit(cache=True, nogil=True)
-def _update_muscles_after_step(kinds, params, a, lf, force, lmt, vmt, ten_len, ten_vel, tendon_ids, u, h):
+def _views(addr, idx):
+    qpos = numba.carray(_as_float_ptr(addr[_A_QPOS]), idx[_H_NQ])
+    qvel = numba.carray(_as_float_ptr(addr[_A_QVEL]), idx[_H_NV])
+    ctrl = numba.carray(_as_float_ptr(addr[_A_CTRL]), idx[_H_NU])
+    ten_len = numba.carray(_as_float_ptr(addr[_A_TEN_LENGTH]), idx[_H_NTEN])
+    ten_vel = numba.carray(_as_float_ptr(addr[_A_TEN_VELOCITY]), idx[_H_NTEN])
+    nj, nm, nmot = idx[_H_NJ], idx[_H_NM], idx[_H_NMOT]
+    o = _H_SIZE
+    qadr = idx[o:o + nj]
+    dadr = idx[o + nj:o + 2 * nj]
+    tendon_ids = idx[o + 2 * nj:o + 2 * nj + nm]
+    act_ids = idx[o + 2 * nj + nm:o + 2 * nj + 2 * nm]
+    motor_ids = idx[o + 2 * nj + 2 * nm:o + 2 * nj + 2 * nm + nmot]
+    kinds = idx[o + 2 * nj + 2 * nm + nmot:o + 2 * nj + 3 * nm + nmot]
+    return qpos, qvel, ctrl, ten_len, ten_vel, qadr, dadr, tendon_ids, act_ids, motor_ids, kinds
+
+
+@numba.njit(cache=True, nogil=True)
+def _update_muscles_after_step(kinds, params, state, ten_len, ten_vel, tendon_ids, u, h):
+    a = state[S_ACTIVATION]
+    lf = state[S_FIBER_LENGTH]
     for i in range(a.shape[0]):
         a[i] = activation_step(params[i], a[i], u[i], h)
-        lmt[i] = ten_len[tendon_ids[i]]
-        vmt[i] = ten_vel[tendon_ids[i]]
-        lf[i] = mk.fiber_step(kinds[i], params[i], a[i], lf[i], lmt[i], vmt[i], h)
-        force[i] = mk.tendon_force(kinds[i], params[i], a[i], lf[i], lmt[i], vmt[i])
+        lmt = ten_len[tendon_ids[i]]
+        vmt = ten_vel[tendon_ids[i]]
+        state[S_MTU_LENGTH, i] = lmt
+        state[S_MTU_VELOCITY, i] = vmt
+        lf[i] = mk.fiber_step(kinds[i], params[i], a[i], lf[i], lmt, vmt, h)
+        state[S_TENDON_FORCE, i] = mk.tendon_force(kinds[i], params[i], a[i], lf[i], lmt, vmt)
 
 
 @numba.njit(cache=True, nogil=True)
-def _check(qpos, qvel, qadr, dadr, params, lf, force, limits):
+def _check(qpos, qvel, qadr, dadr, params, state, limits):
     for j in range(qadr.shape[0]):
         if not np.isfinite(qpos[qadr[j]]):
             return _BAD_Q, j
         v = qvel[dadr[j]]
         if not np.isfinite(v) or abs(v) > limits[0]:
             return _BAD_QDOT, j
-    for i in range(lf.shape[0]):
-        lopt = params[i, P_OPTIMAL_FIBER_LENGTH]
-        if not np.isfinite(lf[i]) or lf[i] > limits[1] * lopt:
+    for i in range(state.shape[1]):
+        lf = state[S_FIBER_LENGTH, i]
+        force = state[S_TENDON_FORCE, i]
+        if not np.isfinite(lf) or lf > limits[1] * params[i, P_OPTIMAL_FIBER_LENGTH]:
             return _BAD_FIBER, i
-        if not np.isfinite(force[i]) or abs(force[i]) > limits[2] * params[i, P_MAX_ISOMETRIC_FORCE]:
+        if not np.isfinite(force) or abs(force) > limits[2] * params[i, P_MAX_ISOMETRIC_FORCE]:
             return _BAD_FORCE, i
     return _OK, 0
 
 
 @numba.njit(cache=True, nogil=True)
-def _record(out, row, t, qpos, qvel, qadr, dadr, u, a, lf, force, lmt, vmt, torque):
+def _record(out, row, t, qpos, qvel, qadr, dadr, u, state, torque):
     nj = qadr.shape[0]
-    nm = a.shape[0]
+    nm = state.shape[1]
     out[row, 0] = t
     for j in range(nj):
         out[row, 1 + j] = qpos[qadr[j]]
@@ -120,68 +165,57 @@ def _record(out, row, t, qpos, qvel, qadr, dadr, u, a, lf, force, lmt, vmt, torq
     c = 1 + 2 * nj
     for i in range(nm):
         out[row, c + i] = u[i]
-        out[row, c + nm + i] = a[i]
-        out[row, c + 2 * nm + i] = lf[i]
-        out[row, c + 3 * nm + i] = force[i]
-        out[row, c + 4 * nm + i] = lmt[i]
-        out[row, c + 5 * nm + i] = vmt[i]
+        out[row, c + nm + i] = state[S_ACTIVATION, i]
+        out[row, c + 2 * nm + i] = state[S_FIBER_LENGTH, i]
+        out[row, c + 3 * nm + i] = state[S_TENDON_FORCE, i]
+        out[row, c + 4 * nm + i] = state[S_MTU_LENGTH, i]
+        out[row, c + 5 * nm + i] = state[S_MTU_VELOCITY, i]
     c += 6 * nm
     for j in range(torque.shape[0]):
         out[row, c + j] = torque[j]
 
 
 @numba.njit(cache=True, nogil=True)
-def _advance(
-    m_ptr, d_ptr, qpos, qvel, ctrl, ten_len, ten_vel,
-    qadr, dadr, tendon_ids, act_ids, motor_ids,
-    kinds, params, a, lf, force, lmt, vmt,
-    u, torque, nsteps, h, t0, out, row0, limits, record_every=1,
-):
+def _advance(addr, idx, params, state, u, torque, nsteps, h, t0, out, row0, limits, record_every):
     """Advance ``nsteps`` physics steps; row ``row0 + k`` of ``out`` gets the state at t_k.
 
-    ``u`` (rows >= nsteps) holds the applied excitations, ``torque`` the motor torques. If
-    ``u`` has ``nsteps + 1`` rows, the state after the last step is recorded too. With
-    ``record_every = n > 1`` only every n-th state is recorded (row ``row0 + k // n``).
+    ``addr`` holds the MjModel/MjData addresses and the addresses of the MjData arrays used,
+    ``idx`` the sizes and index lists (see ``_views``), ``state`` the muscle states (rows
+    ``S_*``). ``u`` (rows >= nsteps) holds the applied excitations, ``torque`` the motor
+    torques. If ``u`` has ``nsteps + 1`` rows, the state after the last step is recorded too.
+    With ``record_every = n > 1`` only every n-th state is recorded (row ``row0 + k // n``).
     Returns (status, step, index): status 0 when every state stayed finite and in range.
     """
-    nm = a.shape[0]
+    qpos, qvel, ctrl, ten_len, ten_vel, qadr, dadr, tendon_ids, act_ids, motor_ids, kinds = _views(addr, idx)
+    m_ptr = addr[_A_MODEL]
+    d_ptr = addr[_A_DATA]
+    nm = state.shape[1]
     for k in range(nsteps):
-        t = t0 + k * h
         if k % record_every == 0:
-            _record(out, row0 + k // record_every, t, qpos, qvel, qadr, dadr, u[k], a, lf, force, lmt, vmt,
-                    torque[k])
+            _record(out, row0 + k // record_every, t0 + k * h, qpos, qvel, qadr, dadr, u[k], state, torque[k])
         for i in range(nm):
-            ctrl[act_ids[i]] = -force[i]
+            ctrl[act_ids[i]] = -state[S_TENDON_FORCE, i]
         for j in range(motor_ids.shape[0]):
             ctrl[motor_ids[j]] = torque[k, j]
         mj_step2(m_ptr, d_ptr)
         mj_step1(m_ptr, d_ptr)
-        _update_muscles_after_step(kinds, params, a, lf, force, lmt, vmt, ten_len, ten_vel, tendon_ids, u[k], h)
-        status, index = _check(qpos, qvel, qadr, dadr, params, lf, force, limits)
+        _update_muscles_after_step(kinds, params, state, ten_len, ten_vel, tendon_ids, u[k], h)
+        status, index = _check(qpos, qvel, qadr, dadr, params, state, limits)
         if status != _OK:
             return status, k + 1, index
     if u.shape[0] > nsteps and nsteps % record_every == 0:
-        _record(out, row0 + nsteps // record_every, t0 + nsteps * h, qpos, qvel, qadr, dadr, u[nsteps], a, lf,
-                force, lmt, vmt, torque[min(nsteps, torque.shape[0] - 1)])
+        _record(out, row0 + nsteps // record_every, t0 + nsteps * h, qpos, qvel, qadr, dadr, u[nsteps], state,
+                torque[min(nsteps, torque.shape[0] - 1)])
     return _OK, nsteps, 0
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _advance_batch(
-    m_ptrs, d_ptrs, qpos, qvel, ctrl, ten_len, ten_vel,
-    qadr, dadr, tendon_ids, act_ids, motor_ids,
-    kinds, params, a, lf, force, lmt, vmt,
-    u, torque, nsteps, h, t0, out, limits, record_every, status,
-):
-    """``_advance`` for every instance b (in parallel): MjData views come as typed lists."""
-    for i in numba.prange(m_ptrs.shape[0]):
+def _advance_batch(addr, idx, params, state, u, torque, nsteps, h, t0, out, limits, record_every, status):
+    """``_advance`` for every instance b in parallel (``addr``, ``params``, ``state`` per instance)."""
+    for i in numba.prange(addr.shape[0]):
         b = np.int64(i)
-        code, step, index = _advance(
-            m_ptrs[b], d_ptrs[b], qpos[b], qvel[b], ctrl[b], ten_len[b], ten_vel[b],
-            qadr, dadr, tendon_ids, act_ids, motor_ids,
-            kinds, params[b], a[b], lf[b], force[b], lmt[b], vmt[b],
-            u[b], torque[b], nsteps, h, t0, out[b], 0, limits, record_every,
-        )
+        code, step, index = _advance(addr[b], idx, params[b], state[b], u[b], torque[b], nsteps, h, t0, out[b],
+                                     0, limits, record_every)
         status[b, 0] = code
         status[b, 1] = step
         status[b, 2] = index
@@ -209,26 +243,31 @@ class Engine:
             if muscles.batch_shape:
                 raise ValueError("Engine takes one muscle set; use BatchEngine for a batch of instances")
             self._params = np.ascontiguousarray(muscles.params)
-            self._kinds = np.full(len(arm.muscle_names), muscles.kind, dtype=np.int64)
+            kinds = [muscles.kind] * len(arm.muscle_names)
             n = len(arm.muscle_names)
         else:
-            self._params = np.zeros((0, 32))
-            self._kinds = np.zeros(0, dtype=np.int64)
+            self._params = np.zeros((0, 1))
+            kinds = []
             n = 0
+        m = self.model
         self.joint_names: tuple[str, ...] = tuple(arm.free_joints)
         self.muscle_names: tuple[str, ...] = tuple(arm.muscle_names) if muscles is not None else ()
         self.motor_names: tuple[str, ...] = tuple(arm.motor_ids)
-        self._qadr = np.array([self.model.jnt_qposadr[self.model.joint(j).id] for j in self.joint_names], dtype=np.int64)
-        self._dadr = np.array([self.model.jnt_dofadr[self.model.joint(j).id] for j in self.joint_names], dtype=np.int64)
+        self._qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in self.joint_names], dtype=np.int64)
+        self._dadr = np.array([m.jnt_dofadr[m.joint(j).id] for j in self.joint_names], dtype=np.int64)
         self._tendons = np.asarray(arm.tendon_ids, dtype=np.int64)[:n]
-        self._acts = np.asarray(arm.actuator_ids, dtype=np.int64)[:n]
-        self._motors = np.array([arm.motor_ids[j] for j in self.motor_names], dtype=np.int64)
+        header = [len(self.joint_names), n, len(self.motor_names), m.nq, m.nv, m.nu, m.ntendon]
+        self._idx = np.array(
+            header + list(self._qadr) + list(self._dadr) + list(self._tendons)
+            + list(np.asarray(arm.actuator_ids)[:n]) + [arm.motor_ids[j] for j in self.motor_names] + kinds,
+            dtype=np.int64,
+        )
+        d = self.data
+        self._addr = np.array([m._address, d._address] + [a.__array_interface__["data"][0] for a in
+                              (d.qpos, d.qvel, d.ctrl, d.ten_length, d.ten_velocity)], dtype=np.int64)
         self._limits = np.array([limits.max_joint_speed, limits.max_fiber_length_ratio, limits.max_force_ratio])
-        self.activation = np.zeros(n)
-        self.fiber_length = np.zeros(n)
-        self.tendon_force = np.zeros(n)
-        self.mtu_length = np.zeros(n)
-        self.mtu_velocity = np.zeros(n)
+        self._state = np.zeros((5, n))
+        self._no_torque = np.zeros((1, len(self.motor_names)))
         self.time = 0.0
         self.columns: tuple[str, ...] = (
             ("time",)
@@ -239,6 +278,27 @@ class Engine:
         )
         self._ready = False
 
+    # Muscle states (live views: the compiled loop updates them in place).
+    @property
+    def activation(self) -> np.ndarray:
+        return self._state[S_ACTIVATION]
+
+    @property
+    def fiber_length(self) -> np.ndarray:
+        return self._state[S_FIBER_LENGTH]
+
+    @property
+    def tendon_force(self) -> np.ndarray:
+        return self._state[S_TENDON_FORCE]
+
+    @property
+    def mtu_length(self) -> np.ndarray:
+        return self._state[S_MTU_LENGTH]
+
+    @property
+    def mtu_velocity(self) -> np.ndarray:
+        return self._state[S_MTU_VELOCITY]
+
     @property
     def timestep(self) -> float:
         return float(self.model.opt.timestep)
@@ -246,11 +306,11 @@ class Engine:
     @property
     def q(self) -> np.ndarray:
         """Angles of the free joints (rad)."""
-        return self.data.qpos[self._qadr].copy()
+        return self.data.qpos[self._qadr]
 
     @property
     def qdot(self) -> np.ndarray:
-        return self.data.qvel[self._dadr].copy()
+        return self.data.qvel[self._dadr]
 
     def reset(
         self,
@@ -308,30 +368,24 @@ class Engine:
     ) -> int:
         """Run ``nsteps`` steps with excitations ``excitation`` (rows >= nsteps, already in [0, 1]).
 
-        Rows ``row .. row+nsteps-1`` of ``out`` receive the state at the start of each step
-        (``self.columns``); one more row when ``excitation`` has ``nsteps + 1`` rows. Returns
-        the number of rows written. Raises ``SimulationDiverged``.
+        ``excitation`` is a C-contiguous (rows, n_muscles) float array, ``torque`` likewise
+        (rows, n_motors) when the arm has motors. Rows ``row .. row+nsteps-1`` of ``out``
+        receive the state at the start of each step (``self.columns``); one more row when
+        ``excitation`` has ``nsteps + 1`` rows. Returns the number of rows written. Raises
+        ``SimulationDiverged``.
         """
         if not self._ready:
             raise RuntimeError("call reset() before advance()")
-        u = np.ascontiguousarray(excitation, dtype=np.float64).reshape(-1, len(self.muscle_names))
-        if torque is None:
-            tq = np.zeros((max(nsteps, 1), len(self.motor_names)))
-        else:
-            tq = np.ascontiguousarray(torque, dtype=np.float64).reshape(-1, len(self.motor_names))
-        d = self.data
         status, steps, index = _advance(
-            self.model._address, d._address, d.qpos, d.qvel, d.ctrl, d.ten_length, d.ten_velocity,
-            self._qadr, self._dadr, self._tendons, self._acts, self._motors,
-            self._kinds, self._params, self.activation, self.fiber_length, self.tendon_force,
-            self.mtu_length, self.mtu_velocity,
-            u, tq, nsteps, self.timestep, self.time, out, row, self._limits,
+            self._addr, self._idx, self._params, self._state, excitation,
+            self._no_torque if torque is None else torque, nsteps, self.model.opt.timestep, self.time, out, row,
+            self._limits, 1,
         )
-        self.time += steps * self.timestep
+        self.time += steps * self.model.opt.timestep
         self.data.time = self.time
         if status != 0:
             raise SimulationDiverged(self.time, self._describe(status, index))
-        return nsteps + (1 if u.shape[0] > nsteps else 0)
+        return nsteps + (1 if excitation.shape[0] > nsteps else 0)
 
     def _describe(self, status: int, index: int) -> str:
         if status in (_BAD_Q, _BAD_QDOT):
@@ -355,7 +409,8 @@ class Engine:
         u = np.ascontiguousarray(excitation, dtype=np.float64)
         nsteps = u.shape[0] - 1
         out = np.empty((nsteps + 1, len(self.columns)))
-        self.advance(u, nsteps, out, 0, torque)
+        tq = None if torque is None else np.ascontiguousarray(torque, dtype=np.float64)
+        self.advance(u, nsteps, out, 0, tq)
         return out
 
 
@@ -363,10 +418,10 @@ class BatchEngine:
     """Many instances of one arm structure, stepped together on all cores.
 
     Each instance has its own compiled model (bodies may be perturbed: specs edited before
-    compiling; instances with equal specs share one ``MjModel``, which MuJoCo only reads while
-    stepping), its own ``MjData`` and muscle properties (a batch ``MuscleModel``). One compiled
-    call advances every instance over the whole excitation sequence, in parallel (numba
-    ``prange``, one thread per core).
+    compiling; instances with equal specs may share one ``MjModel``, which MuJoCo only reads
+    while stepping), its own ``MjData`` and muscle properties (a batch ``MuscleModel``). One
+    compiled call advances every instance over the whole excitation sequence, in parallel
+    (numba ``prange``, one thread per core).
 
     Args:
         arms: one compiled arm per instance (same joints, muscles and actuators).
@@ -380,7 +435,7 @@ class BatchEngine:
         self.single = [Engine(arm, _instance(muscles, b), limits) for b, arm in enumerate(arms)]
         first = self.single[0]
         for e in self.single[1:]:
-            if e.columns != first.columns or e.timestep != first.timestep:
+            if e.columns != first.columns or e.timestep != first.timestep or not np.array_equal(e._idx, first._idx):
                 raise ValueError("every instance of a batch needs the same joints, muscles and timestep")
         self.columns = first.columns
         self._limits = first._limits
@@ -405,26 +460,17 @@ class BatchEngine:
             u = np.broadcast_to(u, (B,) + u.shape)
         u = np.ascontiguousarray(u)
         nsteps = u.shape[1] - 1
-        rows = nsteps // record_every + 1
-        out = np.empty((B, rows, len(self.columns)))
+        out = np.empty((B, nsteps // record_every + 1, len(self.columns)))
         f = self.single[0]
-        L = numba.typed.List
-        datas = [e.data for e in self.single]
         status = np.zeros((B, 3), dtype=np.int64)
         torque = np.zeros((B, max(nsteps, 1), len(f.motor_names)))
-        _advance_batch(
-            np.array([e.model._address for e in self.single], dtype=np.int64),
-            np.array([d._address for d in datas], dtype=np.int64),
-            L([d.qpos for d in datas]), L([d.qvel for d in datas]), L([d.ctrl for d in datas]),
-            L([d.ten_length for d in datas]), L([d.ten_velocity for d in datas]),
-            f._qadr, f._dadr, f._tendons, f._acts, f._motors, f._kinds,
-            np.ascontiguousarray(np.stack([e._params for e in self.single])),
-            L([e.activation for e in self.single]), L([e.fiber_length for e in self.single]),
-            L([e.tendon_force for e in self.single]), L([e.mtu_length for e in self.single]),
-            L([e.mtu_velocity for e in self.single]),
-            u, torque, nsteps, f.timestep, 0.0, out, self._limits, record_every, status,
-        )
+        addr = np.stack([e._addr for e in self.single])
+        params = np.ascontiguousarray(np.stack([e._params for e in self.single]))
+        state = np.ascontiguousarray(np.stack([e._state for e in self.single]))
+        _advance_batch(addr, f._idx, params, state, u, torque, nsteps, f.timestep, 0.0, out, self._limits,
+                       record_every, status)
         for b, e in enumerate(self.single):
+            e._state[:] = state[b]
             e.time = status[b, 1] * e.timestep
             e.data.time = e.time
         bad = np.flatnonzero(status[:, 0] != _OK)
