@@ -49,24 +49,36 @@ F0 = np.array([p.max_isometric_force for p in PROPS])
 L0 = np.array([p.optimal_fiber_length for p in PROPS])
 
 
-@pytest.fixture(scope="module")
-def reference() -> pd.DataFrame:
+def load_reference(name: str, n_rows: int) -> pd.DataFrame:
     """Millard rows, one line per (posture, activation), one column block per muscle."""
-    df = pd.read_csv(DATA / "arm26_equilibrium_opensim.csv")
+    df = pd.read_csv(DATA / name)
     df = df[df.model == "millard"].drop(columns="model")
-    assert len(df) == 2 * 14 * 5 * 6  # every row of the reference
+    assert len(df) == n_rows  # every row of the reference
     wide = df.pivot(index=["shoulder_rad", "elbow_rad", "activation"], columns="muscle")
     return wide.reindex(columns=list(MODEL.names), level=1)
 
 
+@pytest.fixture(scope="module")
+def reference() -> pd.DataFrame:
+    # Shoulder 0 and 90 deg x elbow 0..130 deg x 5 activations x 6 muscles.
+    return load_reference("arm26_equilibrium_opensim.csv", 2 * 14 * 5 * 6)
+
+
+# The reference grid, and the lead's extra grid (shoulder -45/45/135 deg x 7 elbow angles x
+# activations 0.05/0.5/0.9; provenance in tests/data/opensim_extra/README.md).
+EQUILIBRIUM_FILES = [("arm26_equilibrium_opensim.csv", 840), ("opensim_extra/arm26_equilibrium_extra_opensim.csv", 378)]
+
+
 # ----------------------------------------------------------------------------- bar 1
-def test_static_equilibrium_matches_opensim(reference: pd.DataFrame) -> None:
+@pytest.mark.parametrize("name, n_rows", EQUILIBRIUM_FILES)
+def test_static_equilibrium_matches_opensim(name: str, n_rows: int) -> None:
+    reference = load_reference(name, n_rows)
     a = reference.index.get_level_values("activation").to_numpy()[:, None]
     lmt = reference["mtu_length_m"].to_numpy()
-    q = MODEL.equilibrium(a, lmt)  # shape (140, 6): broadcast over postures x muscles
+    q = MODEL.equilibrium(a, lmt)  # shape (n_postures x n_activations, 6): broadcast
     assert q.tendon_force.shape == lmt.shape
     # Both solvers stop at |F_m cos(alpha) - F_t| < 1e-8 F0 after the same Newton iterates,
-    # so they agree to round-off (measured: 4e-13 F0, 6e-15 m); 1e-7 leaves room for
+    # so they agree to round-off (measured: 6e-13 F0, 6e-15 m); 1e-7 leaves room for
     # a different summation order, far inside the 1% F0 / 0.5 mm bar.
     np.testing.assert_allclose(q.tendon_force / F0, reference["tendon_force_n"].to_numpy() / F0, rtol=0, atol=1e-7)
     np.testing.assert_allclose(q.fiber_length, reference["fiber_length_m"].to_numpy(), rtol=0, atol=1e-9)
