@@ -107,6 +107,19 @@ def make_controller(protocol: Protocol, engine: Engine) -> Controller:
     return cls(params, context)
 
 
+class _TrueAngles:
+    """True angles of the controlled joints by physics step: recorded rows, or the live state."""
+
+    def __init__(self, out: np.ndarray, qcols: np.ndarray, engine: Engine, jidx: np.ndarray):
+        self.out, self.qcols, self.engine, self.jidx = out, qcols, engine, jidx
+        self.now = 0
+
+    def __getitem__(self, step: int) -> np.ndarray:
+        if step < self.now:
+            return self.out[step, self.qcols]
+        return self.engine.q[self.jidx]
+
+
 class _Drives:
     """Patient-side drives per physics step: baseline (+ voluntary, tremor when configured)."""
 
@@ -177,86 +190,93 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
                  {j: qd0.get(j, 0.0) for j in engine.joint_names}, a0 if nm else 0.0)
 
     loop0 = time.perf_counter()
-    jidx = [engine.joint_names.index(j) for j in joints]
-    cols = engine.columns
-    out = np.empty((nsteps + 1, len(cols)))
-    qcol = 1  # q columns start after time
+    jidx = np.array([engine.joint_names.index(j) for j in joints], dtype=np.int64)
+    qcols = 1 + jidx  # q columns start after time
+    out = np.empty((nsteps + 1, len(engine.columns)))
     ncmd = len(controller.command_names)
     cmd_log = np.zeros((nsteps + 1, ncmd))
     fes_log = np.zeros((nsteps + 1, nm))
     vol_log = np.zeros((nsteps + 1, nm))
-    req_log = np.zeros((nsteps + 1, nm))
     meas_log = np.zeros((nsteps + 1, len(joints)))
     internals: dict[str, np.ndarray] = {}
     torque_cols = len(engine.motor_names)
+    if drives.tremor_torque.any() and not torque_cols:
+        raise ValueError("a torque tremor needs a torque-actuated model (model.actuation: torque)")
     applied_cmd = np.zeros(ncmd)
+    # Patient drives that do not depend on the state, per physics step.
+    passive = drives.baseline + drives.tremor
+    if open_loop_cmd is not None and ctrl_kind == "muscle":
+        passive = passive + open_loop_cmd
+    requested = passive.copy()  # the voluntary and FES terms are added period by period
+    applied = np.empty_like(requested)
+    torque = None
+    if torque_cols:
+        torque = drives.tremor_torque.copy()
+    joint_to_muscles = ctrl_kind == "joint" and protocol.model.actuation == "muscles"
 
-    def q_true(step: int) -> np.ndarray:
-        return out[step, qcol:qcol + len(engine.joint_names)][jidx] if step < k_now else engine.q[jidx]
-
-    class _History:
-        def __getitem__(self, step: int) -> np.ndarray:
-            return q_true(step)
-
-    history = _History()
-    k_now = 0
-    first = True
+    history = _TrueAngles(out, qcols, engine, jidx)
     report_every = max(1, nsteps // 200)
+    full = None
     for k in range(0, nsteps, every):
-        k_now = k
+        history.now = k
         n = min(every, nsteps - k)
+        stop = k + n + 1 if k + n == nsteps else k + n
         y = sensor.measure(history, k)
-        obs_kwargs: dict[str, Any] = {}
         if observes_full:
-            obs_kwargs = dict(q_all=engine.q, qdot_all=engine.qdot, activation=engine.activation.copy(),
-                              fiber_length=engine.fiber_length.copy(), tendon_force=engine.tendon_force.copy())
-        obs = Observation(t=float(t[k]), q=y, applied=applied_cmd.copy(), **obs_kwargs)
+            full = dict(q_all=engine.q, qdot_all=engine.qdot, activation=engine.activation.copy(),
+                        fiber_length=engine.fiber_length.copy(), tendon_force=engine.tendon_force.copy(),
+                        excitation=applied[k - 1].copy() if k else applied[0].copy())
+            obs = Observation(float(t[k]), y, applied_cmd.copy(), **full)
+        else:
+            obs = Observation(float(t[k]), y, applied_cmd.copy())
         ref = ReferenceSample(r[k], rd[k], rdd[k])
-        if first:
+        if k == 0:
             controller.reset(obs, ref)
-            first = False
         if open_loop_cmd is not None:
-            cmd = open_loop_cmd[k]
+            cmd_log[k:stop] = open_loop_cmd[k:stop]
+            if ctrl_kind == "muscle":
+                fes_log[k:stop] = open_loop_cmd[k:stop]
+            fes = None
         else:
             cmd = np.asarray(controller.compute(obs, ref), dtype=float)
-        if ctrl_kind == "joint" and protocol.model.actuation == "muscles":
-            v = np.clip(cmd, -1.0, 1.0)
-            fes = pos @ np.maximum(v, 0.0) + neg @ np.maximum(-v, 0.0)
-            applied_cmd = v
-        elif ctrl_kind == "muscle":
-            fes = cmd
-            applied_cmd = np.clip(cmd, 0.0, 1.0)
-        else:
-            fes = np.zeros(nm)
-            applied_cmd = cmd
-        rows = slice(k, k + n + (1 if k + n == nsteps else 0))
-        nrows = rows.stop - rows.start
-        vol = np.zeros(nm)
+            if joint_to_muscles:
+                applied_cmd = np.minimum(np.maximum(cmd, -1.0), 1.0)
+                fes = pos @ np.maximum(applied_cmd, 0.0) + neg @ np.maximum(-applied_cmd, 0.0)
+            elif ctrl_kind == "muscle":
+                fes = cmd
+                applied_cmd = np.minimum(np.maximum(cmd, 0.0), 1.0)
+            else:
+                fes = None
+                applied_cmd = cmd
+            cmd_log[k:stop] = applied_cmd
+            if fes is not None:
+                fes_log[k:stop] = fes
+        block = requested[k:stop]
+        block[:] = passive[k:stop]
+        if fes is not None:
+            block += fes
         if drives.voluntary is not None:
             vol = drives.voluntary.excitation(k, history, engine)
-        if open_loop_cmd is not None and ctrl_kind == "muscle":
-            requested = drives.baseline + vol + drives.tremor[rows] + open_loop_cmd[rows]
-        else:
-            requested = drives.baseline + vol + drives.tremor[rows] + fes
-        applied = np.clip(requested, 0.0, 1.0)
-        torque = None
-        if torque_cols:
-            torque = np.repeat(applied_cmd[None, :], nrows, axis=0) + drives.tremor_torque[rows]
-        elif drives.tremor_torque.any():
-            raise ValueError("torque tremor needs a torque-actuated model")
-        engine.advance(applied, n, out, k, torque)
-        cmd_log[rows] = applied_cmd if open_loop_cmd is None else open_loop_cmd[rows]
-        fes_log[rows] = fes if open_loop_cmd is None else open_loop_cmd[rows]
-        vol_log[rows] = vol
-        req_log[rows] = requested
-        meas_log[rows] = y
-        for key, value in controller.internals().items():
-            arr = internals.get(key)
-            if arr is None:
-                arr = internals[key] = np.full(nsteps + 1, np.nan)
-            arr[rows] = value
+            block += vol
+            vol_log[k:stop] = vol
+        np.minimum(np.maximum(block, 0.0, out=applied[k:stop]), 1.0, out=applied[k:stop])
+        tq = None
+        if torque is not None:
+            tq = torque[k:stop]
+            if open_loop_cmd is None:
+                tq[:] = drives.tremor_torque[k:stop] + applied_cmd
+        engine.advance(applied[k:stop], n, out, k, tq)
+        meas_log[k:stop] = y
+        values = controller.internals()
+        if values:
+            for key, value in values.items():
+                arr = internals.get(key)
+                if arr is None:
+                    arr = internals[key] = np.full(nsteps + 1, np.nan)
+                arr[k:stop] = value
         if progress is not None and (k // every) % report_every == 0:
             progress(k / nsteps)
+    req_log = requested
     loop_wall = time.perf_counter() - loop0
     wall = time.perf_counter() - wall0
     if progress is not None:

@@ -168,8 +168,9 @@ class MuscleModel(abc.ABC):
         arrs = [np.asarray(a, dtype=np.float64) for a in arrays]
         shape = np.broadcast_shapes(self.params.shape[:-1], *(a.shape for a in arrs))
         params = np.broadcast_to(self.params, shape + self.params.shape[-1:]).reshape(-1, self.params.shape[-1])
-        flat = [np.ascontiguousarray(np.broadcast_to(a, shape).ravel()) for a in arrs]
-        return shape, np.ascontiguousarray(params), flat
+        # Writable C-contiguous copies: one array type per kernel loop (numba compiles once).
+        flat = [np.require(np.broadcast_to(a, shape).ravel(), np.float64, ["C", "W"]) for a in arrs]
+        return shape, np.require(params, np.float64, ["C", "W"]), flat
 
     def evaluate(
         self, activation: ArrayLike, fiber_length: ArrayLike, mtu_length: ArrayLike, mtu_velocity: ArrayLike = 0.0
