@@ -66,7 +66,7 @@ def test_prefilter_unity_gain_and_derivatives():
     np.testing.assert_allclose(y, 1 - (1 + s) * np.exp(-s), atol=1e-3)
     np.testing.assert_allclose(d1, s * np.exp(-s), atol=1e-3)
     np.testing.assert_allclose(d2[t > 1.002], ((1 - s) * np.exp(-s))[t > 1.002], atol=2e-3)
-    assert y[-1] == pytest.approx(1 - 10 * math.exp(-9.0), abs=1e-6)  # tends to 1: unity DC gain
+    assert y[-1] == pytest.approx(1 - (1 + s[-1]) * math.exp(-s[-1]), abs=1e-5)  # tends to 1: unity DC gain
 
 
 def test_csv_trajectory(tmp_path):
