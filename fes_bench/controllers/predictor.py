@@ -675,6 +675,9 @@ def predictor_step(
     return new, u, _internals(design, z)
 
 
+_NO_METRICS = np.zeros(0)
+
+
 def _advance(
     design: PredictorDesign,
     z: np.ndarray,
@@ -695,6 +698,7 @@ def _advance(
         dt > 0.0,
         design.ints,
         blob,
+        _NO_METRICS,
     )
     return z[design.layout.u_saturated].copy()
 
@@ -794,7 +798,13 @@ def _predictor_kernel(
     integrate: bool,
     ints: np.ndarray,
     blob: np.ndarray,
+    metrics: np.ndarray,
 ) -> None:
+    """Advance the state vector ``z`` in place (see ``predictor_step``).
+
+    ``metrics`` (empty, or ``1 + 3 p`` long) accumulates run metrics: samples, saturated
+    samples per input, squared prediction and model-following errors per output.
+    """
     n = ints[_I_N]
     p = ints[_I_P]
     m = ints[_I_M]
@@ -885,15 +895,38 @@ def _predictor_kernel(
     o += m
     u_sat = z[o : o + m]
 
-    phi = np.empty(q)
-    tmp = np.empty(n1)
-    x = np.empty(n1)
-    emat = np.empty((n1, n1))
-    rhs = np.empty((n1, 2))
-    th_old = np.empty(q)
-    free = np.empty(q, dtype=np.bool_)
-    wmat = np.empty((max(n_w, 1), max(n_w, 1)))
-    wrhs = np.empty((max(n_w, 1), 1))
+    # One scratch allocation, carved into the work arrays.
+    nt = max(n1, n_pf)
+    nw1 = max(n_w, 1)
+    work = np.empty(3 * q + nt + 3 * n1 + n1 * n1 + nw1 * nw1 + nw1 + 2 * p + 2 * p * m + m)
+    o = 0
+    phi = work[o : o + q]
+    o += q
+    th_old = work[o : o + q]
+    o += q
+    tmp = work[o : o + nt]
+    o += nt
+    x = work[o : o + n1]
+    o += n1
+    emat = work[o : o + n1 * n1].reshape((n1, n1))
+    o += n1 * n1
+    rhs = work[o : o + 2 * n1].reshape((n1, 2))
+    o += 2 * n1
+    wmat = work[o : o + nw1 * nw1].reshape((nw1, nw1))
+    o += nw1 * nw1
+    wrhs = work[o : o + nw1].reshape((nw1, 1))
+    o += nw1
+    tau_c = work[o : o + p]
+    o += p
+    r_mod_prev = work[o : o + p]
+    o += p
+    fmat = work[o : o + p * m].reshape((p, m))
+    o += p * m
+    fcopy = work[o : o + p * m].reshape((p, m))
+    o += p * m
+    v_hat = work[o : o + m].reshape((m, 1))
+    o += m
+    free = work[o : o + q]  # 1.0 while a parameter is free in the active-set iteration
 
     if integrate:
         for s in range(n_sub):
@@ -958,7 +991,7 @@ def _predictor_kernel(
                 # held on their bound and the implicit step is re-solved without them.
                 for c in range(q):
                     th_old[c] = thi[c]
-                    free[c] = True
+                    free[c] = 1.0
                 rho_free = rho
                 s_fix = 0.0
                 kappa = 0.0
@@ -972,13 +1005,13 @@ def _predictor_kernel(
                     e = px - pi
                     changed = False
                     for c in range(q):
-                        if free[c]:
+                        if free[c] != 0.0:
                             cand = th_old[c] + h * gamma * phi[c] * e
                             lo = th_min[i, c]
                             hi = th_max[i, c]
                             if cand > hi or cand < lo:
                                 bound = hi if cand > hi else lo
-                                free[c] = False
+                                free[c] = 0.0
                                 s_fix += (bound - th_old[c]) * phi[c]
                                 rho_free -= phi[c] * phi[c]
                                 thi[c] = bound
@@ -986,7 +1019,7 @@ def _predictor_kernel(
                     if not changed:
                         break
                 for c in range(q):
-                    if free[c]:
+                    if free[c] != 0.0:
                         thi[c] = th_old[c] + h * gamma * phi[c] * e
                 for r in range(n1):
                     xhi[r] = rhs[r, 0] + rhs[r, 1] * (s_tot - kappa * pi)
@@ -1040,20 +1073,16 @@ def _predictor_kernel(
         r_prev[i] = r_new[i]
 
     # Control law (5.25) / (6.1).
-    tau_c = np.empty(p)
     for i in range(p):
         rho = _regressor(phi, a_p, wy[i * n : (i + 1) * n], y_new[i], wu, n, m)
         thphi = 0.0
         for c in range(q):
             thphi += th[i * q + c] * phi[c]
         tau_c[i] = -k_c[i] * (thphi + lam0 * y_new[i] - k_g * r_f[i])
-    fmat = np.empty((p, m))
-    v_hat = np.empty((m, 1))
     if p == 1:
         fmat[0, 0] = 1.0
         v_hat[0, 0] = tau_c[0]
     else:
-        fcopy = np.empty((p, m))
         for i in range(p):
             lead = n + i * n + rel[i] - 1
             p_ii = th[i * q + lead]
@@ -1080,7 +1109,6 @@ def _predictor_kernel(
         u_out[j] = acc
         u_sat[j] = min(max(acc, -u_max[j]), u_max[j])
     # Modified reference (5.50): r_mod = r + (K_C k_g)^{-1} F (u_s - u).
-    r_mod_prev = np.empty(p)
     for i in range(p):
         r_mod_prev[i] = r_mod[i]
         acc = 0.0
@@ -1098,3 +1126,162 @@ def _predictor_kernel(
                 tmp[r] = acc + k_g * (g0_m[r] * r_mod_prev[i] + g1_m[r] * r_mod[i])
             for r in range(n1):
                 xm[i * n1 + r] = tmp[r]
+
+    if metrics.size > 0:
+        metrics[0] += 1.0
+        for j in range(m):
+            if u_out[j] != u_sat[j]:
+                metrics[1 + j] += 1.0
+        for i in range(p):
+            metrics[1 + p + i] += (y_new[i] - xh[i * n1 + n]) ** 2
+            metrics[1 + 2 * p + i] += (y_new[i] - xm[i * n1 + n]) ** 2
+
+
+# --------------------------------------------------------------------------------------
+# Controllers
+# --------------------------------------------------------------------------------------
+
+#: Relative tolerance for snapping a sample interval onto the design's ``sample_time``.
+_DT_SNAP = 1e-6
+#: Other sample intervals whose discretisation is kept (beyond the design's own).
+_MAX_BLOBS = 8
+
+
+class _PredictorBase(Controller):
+    """Shared wrapper: one signed virtual command per controlled joint, in [-u_max, u_max]
+    (``u_max = 1`` by default: with muscle actuation the command splits into agonist and
+    antagonist excitations, section 5.9; the mapping is the runner's)."""
+
+    observes = OBSERVES_JOINT_ANGLE
+    command_kinds = ("joint",)
+
+    def __init__(self, params: Mapping[str, Any], context: ControllerContext):
+        super().__init__(params, context)
+        if context.command_kind not in self.command_kinds:
+            raise ValueError(
+                f"{self.name}: command_kind must be one of {self.command_kinds}, got {context.command_kind!r}"
+            )
+        self._check_joints(context.joints)
+        self.design = PredictorDesign.from_params(self.params, context.sample_time, len(context.joints), self.name)
+        d = self.design
+        self._blob = d.blob_for(d.sample_time)
+        self._z: np.ndarray | None = None
+        self._t = 0.0
+        self._acc = np.zeros(1 + 3 * d.n_outputs)
+        joints = context.joints
+        L, n, p, q = d.layout, d.n, d.n_outputs, d.n_params
+        keys: list[str] = []
+        index: list[int] = []
+        for i, j in enumerate(joints):
+            keys += [f"reference_model.{j}", f"prediction.{j}", f"r_filtered.{j}", f"r_modified.{j}", f"u_unsaturated.{j}"]
+            index += [
+                L.x_m.start + i * (n + 1) + n,
+                L.x_hat.start + i * (n + 1) + n,
+                L.r_filtered.start + i,
+                L.r_modified.start + i,
+                L.u.start + i,
+            ]
+        for i, j in enumerate(joints):
+            keys.append("k" if p == 1 else f"k.{j}")
+            index.append(L.k.start + i)
+        for i, j in enumerate(joints):
+            keys += [f"theta.{c}" if p == 1 else f"theta.{j}.{c}" for c in range(q)]
+            index += list(range(L.theta.start + i * q, L.theta.start + (i + 1) * q))
+        self._internal_keys = tuple(keys)
+        self._internal_index = np.array(index, dtype=np.int64)
+
+    def _check_joints(self, joints: tuple[str, ...]) -> None:
+        if len(joints) < 1:
+            raise ValueError(f"{self.name}: needs at least one controlled joint")
+
+    def reset(self, obs: Observation, ref: ReferenceSample) -> None:
+        """Filters at rest for the measured posture, ``theta = theta_0`` (``initial_state``)."""
+        self._z = initial_state(self.design, obs.q, ref.r, obs.applied).vector.copy()
+        self._t = float(obs.t)
+        self._acc[:] = 0.0
+
+    def compute(self, obs: Observation, ref: ReferenceSample) -> np.ndarray:
+        """Integrate from the previous sample with the new ``q`` and the applied command."""
+        if self._z is None:
+            self.reset(obs, ref)
+        z = self._z
+        assert z is not None
+        d = self.design
+        t = float(obs.t)
+        dt = t - self._t
+        blob = self._blob
+        if abs(dt - d.sample_time) > _DT_SNAP * d.sample_time and dt != 0.0:
+            if dt < 0.0:
+                raise ValueError(f"{self.name}: time went backwards ({self._t} -> {t})")
+            if len(d._blobs) > _MAX_BLOBS:
+                d._blobs.clear()
+            blob = d.blob_for(dt)
+        _predictor_kernel(
+            z,
+            np.asarray(obs.q, dtype=np.float64),
+            np.asarray(obs.applied, dtype=np.float64),
+            np.asarray(ref.r, dtype=np.float64),
+            dt != 0.0,
+            d.ints,
+            blob,
+            self._acc,
+        )
+        self._t = t
+        return z[d.layout.u_saturated].copy()
+
+    @property
+    def state(self) -> PredictorState:
+        """A copy of the current controller state."""
+        if self._z is None:
+            raise ValueError(f"{self.name}: no state before reset()")
+        return PredictorState(self._z.copy(), self.design.layout)
+
+    def internals(self) -> Mapping[str, float]:
+        """``reference_model.<joint>`` (y_m, rad), ``prediction.<joint>`` (y_hat, rad),
+        ``r_filtered``/``r_modified.<joint>`` (rad), ``u_unsaturated.<joint>``, ``k`` (1/s)
+        and ``theta.<c>`` = ``[alpha_0..alpha_{n-1}, beta (n per input), sigma]`` (with
+        several joints ``k.<joint>``, ``theta.<joint>.<c>``)."""
+        if self._z is None:
+            return {}
+        return dict(zip(self._internal_keys, self._z[self._internal_index].tolist()))
+
+    def metrics(self) -> Mapping[str, Any]:
+        """Per joint: fraction of samples with a saturated command, RMS prediction error
+        ``y - y_hat`` and RMS model-following error ``y - y_m`` (rad), over the run."""
+        p = self.design.n_outputs
+        acc = self._acc
+        count = max(acc[0], 1.0)
+        joints = self.context.joints
+        return {
+            "saturated_fraction": {j: float(acc[1 + i] / count) for i, j in enumerate(joints)},
+            "prediction_error_rms": {j: float(np.sqrt(acc[1 + p + i] / count)) for i, j in enumerate(joints)},
+            "model_following_error_rms": {j: float(np.sqrt(acc[1 + 2 * p + i] / count)) for i, j in enumerate(joints)},
+        }
+
+
+@register_controller
+class PredictorController(_PredictorBase):
+    """SISO adaptive predictor-based output feedback for one joint (ch. 5, section 5.9)."""
+
+    name = "predictor"
+    description = (
+        "Adaptive predictor-based output feedback (dissertation ch. 5): measured joint angle and "
+        "applied command only; one signed virtual command per joint"
+    )
+
+    def _check_joints(self, joints: tuple[str, ...]) -> None:
+        if len(joints) != 1:
+            raise ValueError(
+                f"{self.name}: controls exactly one joint, got {len(joints)} {joints}; use 'predictor_mimo'"
+            )
+
+
+@register_controller
+class PredictorMimoController(_PredictorBase):
+    """MIMO adaptive predictor-based output feedback, one command per joint (ch. 6.2)."""
+
+    name = "predictor_mimo"
+    description = (
+        "Adaptive predictor-based output feedback for several joints (dissertation 6.2): "
+        "decoupling F(t) and W_ij filters, per-joint gains; one signed virtual command per joint"
+    )
