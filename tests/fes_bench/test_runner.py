@@ -1,0 +1,92 @@
+"""Runs end to end: outputs written, resolved protocol reproduces the run bit for bit,
+every shipped protocol validates and runs (shortened), the PID baseline tracks.
+
+References: the protocol-system issue, bars 1, 3 and 4; output contract in docs/outputs.md.
+"""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fes_bench.cli import main
+from fes_bench.config import load_protocol
+from fes_bench.results import write_run
+from fes_bench.runner import run_protocol
+
+ROOT = Path(__file__).resolve().parents[2]
+PROTOCOLS = sorted(p for p in (ROOT / "protocols").rglob("*.yaml") if not p.name.startswith("study_"))
+
+
+def test_resolved_protocol_reproduces_the_run(tmp_path):
+    src = ROOT / "protocols" / "pid_elbow_sine.yaml"
+    sets = ["simulation.duration=1.0", "sensors.noise_std=0.2", "simulation.seed=7"]
+    assert main(["run", str(src), "--out", str(tmp_path / "a"), "--quiet"] + [f"--set={s}" for s in sets]) == 0
+    assert main(["run", str(tmp_path / "a" / "protocol.resolved.yaml"), "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    a = pd.read_parquet(tmp_path / "a" / "timeseries.parquet")
+    b = pd.read_parquet(tmp_path / "b" / "timeseries.parquet")
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+    # noise really was on (the seed matters): measured differs from the true angle
+    assert np.abs(a["measured.r_elbow_flex"] - a["q.r_elbow_flex"]).max() > 0
+    for name in ("metrics.json", "run.json", "protocol.resolved.yaml"):
+        assert (tmp_path / "a" / name).exists()
+    info = json.loads((tmp_path / "a" / "run.json").read_text())
+    assert info["seed"] == 7 and info["real_time_factor"] > 0 and "mujoco" in info["versions"]
+
+
+def test_metrics_contract(tmp_path):
+    p = load_protocol(ROOT / "protocols" / "pid_elbow_sine.yaml", ["simulation.duration=2.0"])
+    res = run_protocol(p)
+    m = res.metrics
+    j = m["r_elbow_flex"]
+    for block in ("all", "settled"):
+        assert set(j[block]) == {"rms_error_deg", "mean_abs_error_deg", "std_abs_error_deg", "max_abs_error_deg",
+                                 "overshoot_deg"}
+    assert "settling_time_s" in j
+    assert set(m["effort"]["BRA"]) == {"mean_excitation", "peak_excitation", "saturated_fraction"}
+    assert "r_elbow_flex" in m["smoothness"]
+
+
+def test_pid_baseline_tracks_the_sine():
+    """Bar 4: the PID baseline on 25 sin(t) + 90 deg; an honest figure, loosely bounded here."""
+    p = load_protocol(ROOT / "protocols" / "pid_elbow_sine.yaml")
+    res = run_protocol(p)
+    settled = res.metrics["r_elbow_flex"]["settled"]
+    print("PID settled RMS error (deg):", settled["rms_error_deg"], "max:", settled["max_abs_error_deg"])
+    assert settled["rms_error_deg"] < 2.0
+    for m in ("BRA", "TRIlat", "TRImed"):
+        assert 0.0 <= res.timeseries[f"excitation.{m}"].min() and res.timeseries[f"excitation.{m}"].max() <= 1.0
+
+
+@pytest.mark.parametrize("path", PROTOCOLS, ids=[str(p.relative_to(ROOT)) for p in PROTOCOLS])
+def test_shipped_protocol_runs(path, tmp_path):
+    """Bar 1: every shipped protocol validates and runs, shortened to about 1 s."""
+    assert main(["validate", str(path)]) == 0
+    proto = load_protocol(path, ["simulation.duration=1.0"])
+    res = run_protocol(proto)
+    folder = write_run(res, tmp_path / path.stem)
+    df = pd.read_parquet(folder / "timeseries.parquet")
+    assert df["time"].iloc[-1] == pytest.approx(1.0)
+    assert np.isfinite(df.select_dtypes("number").to_numpy()).all()
+
+
+def test_list_shows_registries_and_protocols(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for needle in ("thelen", "millard", "open_loop", "pid", "sine", "tanh", "pid_elbow_sine.yaml"):
+        assert needle in out
+
+
+def test_compare_and_plot(tmp_path, capsys):
+    proto = ROOT / "protocols" / "validation" / "opensim_elbow_slow_thelen.yaml"
+    assert main(["run", str(proto), "--out", str(tmp_path / "r"), "--quiet", "--set", "simulation.duration=1"]) == 0
+    ref = ROOT / "tests" / "data" / "forward_elbow_slow_thelen_opensim.csv"
+    assert main(["compare", str(tmp_path / "r"), str(ref), "--plot", str(tmp_path / "c.png")]) == 0
+    out = capsys.readouterr().out
+    assert "q.r_elbow_flex" in out and "tendon_force.BRA" in out
+    assert (tmp_path / "c.png").stat().st_size > 10000
+    assert main(["plot", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "joints.png").exists() and (tmp_path / "r" / "forces.png").exists()
