@@ -141,8 +141,11 @@ class _Drives:
 
 
 def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = None,
-                 twin: bool = True) -> RunResult:
+                 twin: bool = True, observer: "RunObserver | None" = None) -> RunResult:
     """Simulate ``protocol``; returns the recorded time series, metrics and run info.
+
+    ``progress`` gets the fraction done; ``observer`` (a live sink) reads rows as they are
+    recorded.
 
     With ``twin`` and a tremor protocol under FES, the same protocol without FES (same seed,
     same tremor) runs too, so the tremor reduction is reported by one command.
@@ -179,7 +182,9 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
         if ctrl_kind == "muscle":
             u0 = np.clip(u0 + open_loop_cmd[0], 0.0, 1.0)
         if drives.voluntary is None:
-            every = max(nsteps, 1)  # nothing feeds back: one compiled call for the whole run
+            # nothing feeds back: one compiled call for the whole run (0.1 s chunks when a live
+            # observer wants rows as they come)
+            every = max(nsteps, 1) if observer is None else max(1, int(round(0.1 / h)))
     if isinstance(init, str):
         a0 = u0.copy()
     elif isinstance(init, Mapping):
@@ -214,6 +219,10 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
         torque = drives.tremor_torque.copy()
     joint_to_muscles = ctrl_kind == "joint" and protocol.model.actuation == "muscles"
 
+    logs = _Logs(out, r, cmd_log, fes_log, vol_log, requested, drives.tremor, drives.baseline, meas_log, internals)
+    live = LiveRecord(protocol, engine, controller, joints, logs)
+    if observer is not None:
+        observer.start(protocol, arm, live)
     history = _TrueAngles(out, qcols, engine, jidx)
     report_every = max(1, nsteps // 200)
     full = None
@@ -276,14 +285,15 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
                 arr[k:stop] = value
         if progress is not None and (k // every) % report_every == 0:
             progress(k / nsteps)
-    req_log = requested
+        if observer is not None:
+            live.rows_done = stop
+            observer.update(live)
     loop_wall = time.perf_counter() - loop0
     wall = time.perf_counter() - wall0
     if progress is not None:
         progress(1.0)
 
-    df = assemble(protocol, engine, controller, out, r, cmd_log, fes_log, vol_log, req_log, drives, meas_log,
-                  internals, joints)
+    df = assemble(protocol, engine, controller, joints, logs)
     metrics = compute_metrics(protocol, df, controller, joints, muscles)
     info = {
         "wall_time_s": wall,
@@ -307,37 +317,93 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
         from .tremor import tremor_metrics
 
         result.metrics["tremor"] = tremor_metrics(protocol, df, joints, None)
+    if observer is not None:
+        observer.finish(result)
     return result
 
 
-def assemble(protocol, engine, controller, out, r, cmd_log, fes_log, vol_log, req_log, drives, meas_log,
-             internals, joints) -> pd.DataFrame:
-    """The run's time series with the documented column names (``docs/outputs.md``)."""
+@dataclass
+class _Logs:
+    """Everything recorded during a run, by physics step (full-length arrays)."""
+
+    out: np.ndarray
+    r: np.ndarray
+    cmd: np.ndarray
+    fes: np.ndarray
+    vol: np.ndarray
+    requested: np.ndarray
+    tremor: np.ndarray
+    baseline: np.ndarray
+    measured: np.ndarray
+    internals: dict[str, np.ndarray]
+
+
+def _columns(protocol: Protocol, engine: Engine, controller: Controller, joints: tuple[str, ...], logs: _Logs,
+             rows: slice) -> dict[str, np.ndarray]:
+    """The time-series columns (documented names, ``docs/outputs.md``) over ``rows``."""
     cols: dict[str, np.ndarray] = {}
+    out = logs.out[rows]
     for i, c in enumerate(engine.columns):
         cols[c] = out[:, i]
-    t = out[:, 0]
+    n = out.shape[0]
     for j, angle in engine.arm.spec.locked_joints.items():
-        cols[f"q.{j}"] = np.full(t.size, angle)
-        cols[f"qdot.{j}"] = np.zeros(t.size)
+        cols[f"q.{j}"] = np.full(n, angle)
+        cols[f"qdot.{j}"] = np.zeros(n)
     for i, j in enumerate(joints):
         if j in protocol.reference:
-            cols[f"reference.{j}"] = r[:, i]
-        cols[f"measured.{j}"] = meas_log[:, i]
+            cols[f"reference.{j}"] = logs.r[rows, i]
+        cols[f"measured.{j}"] = logs.measured[rows, i]
     for i, name in enumerate(controller.command_names):
-        cols[f"command.{name}"] = cmd_log[:, i]
+        cols[f"command.{name}"] = logs.cmd[rows, i]
     for i, m in enumerate(engine.muscle_names):
-        cols[f"excitation_fes.{m}"] = fes_log[:, i]
+        cols[f"excitation_fes.{m}"] = logs.fes[rows, i]
         if protocol.voluntary is not None:
-            cols[f"excitation_voluntary.{m}"] = vol_log[:, i]
+            cols[f"excitation_voluntary.{m}"] = logs.vol[rows, i]
         if protocol.tremor is not None:
-            cols[f"excitation_tremor.{m}"] = drives.tremor[:, i]
-        cols[f"excitation_baseline.{m}"] = np.full(t.size, drives.baseline[i])
-        cols[f"excitation_requested.{m}"] = req_log[:, i]
-        cols[f"excitation_clipped.{m}"] = (np.abs(req_log[:, i] - out[:, engine.columns.index(f'excitation.{m}')]) > 0).astype(np.int8)
-    for key, arr in internals.items():
+            cols[f"excitation_tremor.{m}"] = logs.tremor[rows, i]
+        cols[f"excitation_baseline.{m}"] = np.full(n, logs.baseline[i])
+        req = logs.requested[rows, i]
+        cols[f"excitation_requested.{m}"] = req
+        cols[f"excitation_clipped.{m}"] = (req != cols[f"excitation.{m}"]).astype(np.int8)
+    for key, arr in list(logs.internals.items()):
         name = key if key.startswith(TOP_LEVEL_INTERNALS) else f"controller.{controller.name}.{key}"
-        cols[name] = arr
+        cols[name] = arr[rows]
+    return cols
+
+
+class LiveRecord:
+    """What a run observer may read while the run goes on: the columns recorded so far."""
+
+    def __init__(self, protocol, engine, controller, joints, logs: _Logs):
+        self._args = (protocol, engine, controller, joints, logs)
+        self.rows_done = 0
+
+    def columns(self, start: int = 0, stop: int | None = None) -> dict[str, np.ndarray]:
+        """Columns over rows ``start:stop`` (default: up to the last recorded row)."""
+        stop = self.rows_done if stop is None else min(stop, self.rows_done)
+        return _columns(*self._args, rows=slice(start, stop))
+
+
+class RunObserver:
+    """Hook for live sinks (Rerun): told when a run starts, as rows are recorded, and at the end.
+
+    Observers only read recorded signals; they cannot change the run.
+    """
+
+    def start(self, protocol: Protocol, arm: Any, record: LiveRecord) -> None:
+        pass
+
+    def update(self, record: LiveRecord) -> None:
+        pass
+
+    def finish(self, result: "RunResult") -> None:
+        pass
+
+
+def assemble(protocol: Protocol, engine: Engine, controller: Controller, joints: tuple[str, ...],
+             logs: _Logs) -> pd.DataFrame:
+    """The run's time series as a DataFrame, filtered and decimated as ``outputs`` says."""
+    cols = _columns(protocol, engine, controller, joints, logs, slice(None))
     df = pd.DataFrame(cols)
     keep = ["time"] + [c for c in df.columns if c != "time" and any(fnmatch.fnmatchcase(c, p) for p in protocol.outputs.signals)]
     df = df[keep]
