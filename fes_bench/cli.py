@@ -50,7 +50,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .results import run_folder, write_run
     from .runner import run_protocol
 
-    proto = load_protocol(args.protocol, args.set)
+    proto = load_protocol(args.protocol, args.set, args.variant)
     folder = run_folder(proto, args.out)
     show = sys.stderr.isatty() and not args.quiet and proto.simulation.duration > 2.0
     update, close = _progress_bar(show, proto.name)
@@ -257,6 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="run folder (default: outputs.folder of the protocol)")
     r.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
                    help="override a protocol value, validated like the file (repeatable)")
+    r.add_argument("--variant", help="run one of the protocol's variants (e.g. another FES controller)")
     r.add_argument("--rerun", metavar="MODE", help="spawn | connect[=ADDRESS] | save=RUN.rrd | off")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     r.set_defaults(fn=cmd_run)

@@ -301,6 +301,7 @@ class Protocol:
     excitation: ExcitationConfig = ExcitationConfig()
     tremor: Any = None
     voluntary: Any = None
+    variants: Mapping[str, Any] = field(default_factory=_empty)
     outputs: OutputsConfig = OutputsConfig()
     metrics: MetricsConfig = MetricsConfig()
     source: str = field(default="<memory>", compare=False, repr=False)
@@ -371,11 +372,35 @@ def read_yaml(path: str | Path) -> Any:
         raise ConfigError(str(path), [("", f"malformed YAML{where}: {problem}")]) from None
 
 
-def load_protocol(path: str | Path, sets: list[str] | None = None) -> Protocol:
-    """Read, override, convert and check a protocol file. Raises ``ConfigError``."""
+def load_protocol(path: str | Path, sets: list[str] | None = None, variant: str | None = None) -> Protocol:
+    """Read, override, convert and check a protocol file. Raises ``ConfigError``.
+
+    ``variant`` names an entry of the file's ``variants`` (a partial protocol tree, e.g. another
+    FES controller) merged over the file before the overrides.
+    """
     path = Path(path)
-    tree = apply_sets(read_yaml(path), list(sets or []), str(path))
+    tree = read_yaml(path)
+    if variant is not None:
+        tree = select_variant(tree, variant, str(path))
+    tree = apply_sets(tree, list(sets or []), str(path))
     return protocol_from_tree(tree, source=str(path), base=path.parent)
+
+
+def merge_variant(tree: Mapping[str, Any], variant: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``tree`` with the top-level blocks of ``variant`` replacing its own (deep copies)."""
+    out = copy.deepcopy(dict(tree))
+    for key, value in (variant or {}).items():
+        out[key] = copy.deepcopy(value)
+    return out
+
+
+def select_variant(tree: Any, name: str, source: str) -> dict[str, Any]:
+    """The protocol tree with variant ``name`` merged in (its ``variants`` kept for reference)."""
+    variants = tree.get("variants") if isinstance(tree, Mapping) else None
+    if not isinstance(variants, Mapping) or name not in variants:
+        names = ", ".join(variants) if isinstance(variants, Mapping) else "(none)"
+        raise ConfigError(source, [("variants", f"no variant {name!r}; variants: {names}")])
+    return merge_variant(tree, variants[name])
 
 
 def protocol_from_tree(tree: Any, source: str = "<memory>", base: Path | None = None) -> Protocol:
@@ -403,7 +428,42 @@ def protocol_from_tree(tree: Any, source: str = "<memory>", base: Path | None = 
     check_protocol(proto, problems)
     if problems:
         raise ConfigError(source, problems.items)
+    proto = _fill_controller_params(proto)
+    for name, variant in proto.variants.items():
+        if not isinstance(variant, Mapping):
+            problems.add(f"variants.{name}", "expected a mapping of protocol blocks to replace")
+            continue
+        bad = sorted(set(variant) - _TOP_KEYS - {"variants"})
+        for key in bad:
+            problems.add(f"variants.{name}.{key}", f"unknown key; allowed: {', '.join(sorted(_TOP_KEYS))}")
+        if bad or "variants" in variant:
+            continue
+        try:
+            protocol_from_tree(merge_variant({k: v for k, v in tree.items() if k != "variants"}, variant),
+                               source=source, base=base)
+        except ConfigError as exc:
+            for path, msg in exc.problems:
+                problems.add(f"variants.{name}.{path}", msg)
+    if problems:
+        raise ConfigError(source, problems.items)
     return proto
+
+
+def _fill_controller_params(p: Protocol) -> Protocol:
+    """Controller params with every default explicit (for ``protocol.resolved.yaml``)."""
+    from .controllers import CONTROLLERS
+
+    if p.controller.name not in CONTROLLERS:
+        return p
+    params_type = getattr(CONTROLLERS.get(p.controller.name), "Params", None)
+    if params_type is None:
+        return p
+    problems = Problems()
+    params = convert_dataclass(dict(p.controller.params), params_type, "controller.params", problems)
+    if problems:
+        raise ConfigError(p.source, problems.items)
+    full = to_plain(params)
+    return dataclasses.replace(p, controller=dataclasses.replace(p.controller, params=MappingProxyType(full)))
 
 
 def _resolve_paths(p: Protocol, base: Path) -> Protocol:

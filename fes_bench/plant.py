@@ -16,8 +16,11 @@ from .config import ModelConfig, Protocol
 from .engine import DivergenceLimits, Engine
 
 
-def arm_spec(model: ModelConfig, locked_angles: Mapping[str, float]) -> Arm26Spec:
-    """The Arm26 spec with the protocol's overrides and locked joints (at ``locked_angles``, rad)."""
+def arm_spec(model: ModelConfig, locked_angles: Mapping[str, float], motors: bool = False) -> Arm26Spec:
+    """The Arm26 spec with the protocol's overrides and locked joints (at ``locked_angles``, rad).
+
+    ``motors`` adds a motor per free joint even for a muscle-driven arm (torque disturbances).
+    """
     bodies = {}
     for name, b in model.bodies.items():
         changes = {}
@@ -30,7 +33,7 @@ def arm_spec(model: ModelConfig, locked_angles: Mapping[str, float]) -> Arm26Spe
         muscles={m: dict(p) for m, p in model.muscles.items()},
         bodies=bodies,
         locked_joints={j: float(locked_angles.get(j, 0.0)) for j in model.locked_joints},
-        actuation=model.actuation,
+        actuation="torque" if motors else model.actuation,
     )
 
 
@@ -56,7 +59,8 @@ def build_engine(protocol: Protocol, limits: DivergenceLimits = DivergenceLimits
     """Compile the protocol's arm and couple it with its muscle model."""
     m = protocol.model
     posture = m.initial_posture.radians()
-    spec = arm_spec(m, posture)
+    torque_tremor = protocol.tremor is not None and getattr(protocol.tremor, "TAG", "") == "torque"
+    spec = arm_spec(m, posture, motors=torque_tremor)
     arm = compile_arm(spec, timestep=protocol.simulation.timestep)
     muscles = None
     if m.actuation == "muscles":

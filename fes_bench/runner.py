@@ -119,6 +119,12 @@ class _TrueAngles:
             return self.out[step, self.qcols]
         return self.engine.q[self.jidx]
 
+    def all_joints(self, step: int) -> np.ndarray:
+        """True angles of every free joint at ``step``."""
+        if step < self.now:
+            return self.out[step, 1:1 + len(self.engine.joint_names)]
+        return self.engine.q
+
 
 class _Drives:
     """Patient-side drives per physics step: baseline (+ voluntary, tremor when configured)."""
@@ -156,7 +162,9 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
     h = engine.timestep
     nsteps = sim.steps
     t = np.arange(nsteps + 1) * h
-    rng = np.random.default_rng(sim.seed)
+    # Independent streams per component, so changing one (e.g. the sensor) leaves the others
+    # (e.g. the tremor) as they were for the same seed.
+    rng_tremor, rng_sensor, rng_controller = (np.random.default_rng(s) for s in np.random.SeedSequence(sim.seed).spawn(3))
     joints = protocol.controlled_joints
     muscles = engine.muscle_names
     nm = len(muscles)
@@ -167,8 +175,8 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
     every = int(round(controller.context.sample_time / h))
     r, rd, rdd = reference_arrays(protocol, joints, t)
     pos, neg = mapping_matrices(protocol, joints, muscles)
-    drives = _Drives(protocol, engine, t, rng)
-    sensor = AngleSensor(protocol.sensors, len(joints), h, nsteps, protocol.controller.rate_hz, rng)
+    drives = _Drives(protocol, engine, t, rng_tremor)
+    sensor = AngleSensor(protocol.sensors, len(joints), h, nsteps, protocol.controller.rate_hz, rng_sensor)
 
     # Initial state.
     posture = protocol.model.initial_posture
@@ -216,7 +224,10 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
     applied = np.empty_like(requested)
     torque = None
     if torque_cols:
-        torque = drives.tremor_torque.copy()
+        torque = np.zeros((nsteps + 1, torque_cols))
+        for c, j in enumerate(engine.motor_names):
+            torque[:, c] = drives.tremor_torque[:, engine.joint_names.index(j)]
+        tremor_torque = torque.copy()
     joint_to_muscles = ctrl_kind == "joint" and protocol.model.actuation == "muscles"
 
     logs = _Logs(out, r, cmd_log, fes_log, vol_log, requested, drives.tremor, drives.baseline, meas_log, internals)
@@ -272,8 +283,8 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
         tq = None
         if torque is not None:
             tq = torque[k:stop]
-            if open_loop_cmd is None:
-                tq[:] = drives.tremor_torque[k:stop] + applied_cmd
+            if open_loop_cmd is None and protocol.model.actuation == "torque":
+                tq[:] = tremor_torque[k:stop] + applied_cmd
         engine.advance(applied[k:stop], n, out, k, tq)
         meas_log[k:stop] = y
         values = controller.internals()

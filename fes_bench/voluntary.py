@@ -1,0 +1,255 @@
+"""The patient's own drive (the ``voluntary`` block): what the arm does without FES.
+
+Modes:
+
+* ``co_contraction``: a constant excitation ``level`` on the listed muscles;
+* ``hold_posture``: the excitations that hold the target posture against gravity, from static
+  optimisation with the plant's own muscle model (minimum sum of squared activations subject to
+  the muscles' joint moments balancing gravity at zero velocity), computed along the target
+  trajectory and interpolated (feed-forward), plus ``level``;
+* ``feedforward``: a given excitation pattern per muscle (signals), plus ``level``.
+
+Optionally a slow voluntary ``posture_loop``: a low-gain PD on the angle error with a neural
+delay (~100 ms) standing in for the patient's own postural control; its signed output goes to
+the agonist/antagonist groups like an FES joint command.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, Literal, Mapping
+
+import numpy as np
+from scipy import optimize
+
+from .signals import SignalNode
+
+if TYPE_CHECKING:
+    from .config import Protocol
+    from .engine import Engine
+
+
+def _empty() -> Mapping[str, Any]:
+    return MappingProxyType({})
+
+
+@dataclass(frozen=True)
+class LoopMapping:
+    agonists: tuple[str, ...]
+    antagonists: tuple[str, ...] = ()
+
+
+DEFAULT_LOOP_MAPPING = {"r_elbow_flex": LoopMapping(("BRA", "BIClong", "BICshort"), ("TRIlat", "TRImed", "TRIlong")),
+                        "r_shoulder_elev": LoopMapping(("BIClong", "BICshort"), ("TRIlong",))}
+
+
+@dataclass(frozen=True)
+class PostureLoop:
+    """Low-gain PD on the delayed angle error: excitation per rad (kp) and per rad/s (kd)."""
+
+    kp: float = 0.4
+    kd: float = 0.04
+    delay: float = 0.1
+    derivative_filter_time: float = 0.03
+    mapping: Mapping[str, LoopMapping] = field(default_factory=_empty)
+
+    def validate(self) -> list[tuple[str, str]]:
+        return [(k, "must be >= 0") for k in ("kp", "kd", "delay", "derivative_filter_time") if getattr(self, k) < 0]
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """Intended trajectory of one joint (units explicit), for holding and for the loop."""
+
+    units: Literal["deg", "rad"]
+    signal: SignalNode
+
+
+@dataclass(frozen=True)
+class VoluntaryConfig:
+    """The ``voluntary`` block (see module docstring).
+
+    Attributes:
+        mode: ``co_contraction``, ``hold_posture`` or ``feedforward``.
+        level: constant excitation added to ``muscles`` (all muscles when empty).
+        muscles: muscles ``level`` applies to.
+        target: intended trajectory per joint (default: the initial posture, held).
+        pattern: feed-forward excitation signal per muscle (mode ``feedforward``).
+        posture_loop: optional slow PD loop with neural delay.
+        hold_samples_hz: rate at which the holding excitations are computed along the target.
+        preservation_cutoff_hz: low-pass cutoff separating voluntary motion from tremor in the
+            voluntary-preservation metric.
+    """
+
+    mode: Literal["co_contraction", "hold_posture", "feedforward"] = "hold_posture"
+    level: float = 0.0
+    muscles: tuple[str, ...] = ()
+    target: Mapping[str, TargetConfig] | None = None
+    pattern: Mapping[str, SignalNode] = field(default_factory=_empty)
+    posture_loop: PostureLoop | None = None
+    hold_samples_hz: float = 20.0
+    preservation_cutoff_hz: float = 2.0
+
+    def validate(self) -> list[tuple[str, str]]:
+        out = []
+        if not 0 <= self.level <= 1:
+            out.append(("level", "must be in [0, 1]"))
+        if self.hold_samples_hz <= 0:
+            out.append(("hold_samples_hz", "must be > 0"))
+        if self.preservation_cutoff_hz <= 0:
+            out.append(("preservation_cutoff_hz", "must be > 0"))
+        if self.mode == "feedforward" and not self.pattern:
+            out.append(("pattern", "mode feedforward needs a pattern (signal per muscle)"))
+        return out
+
+    def check(self, protocol: "Protocol") -> list[tuple[str, str]]:
+        from .config import ARM_JOINTS, ARM_MUSCLES
+
+        out = []
+        for i, m in enumerate(self.muscles):
+            if m not in ARM_MUSCLES:
+                out.append((f"muscles[{i}]", f"unknown muscle {m!r}; muscles: {', '.join(ARM_MUSCLES)}"))
+        for m in self.pattern:
+            if m not in ARM_MUSCLES:
+                out.append((f"pattern.{m}", f"unknown muscle; muscles: {', '.join(ARM_MUSCLES)}"))
+        for j in (self.target or {}):
+            if j not in protocol.free_joints:
+                out.append((f"target.{j}", f"not a free joint; free joints: {', '.join(protocol.free_joints)}"))
+        if self.posture_loop is not None:
+            for j, mp in self.posture_loop.mapping.items():
+                if j not in ARM_JOINTS:
+                    out.append((f"posture_loop.mapping.{j}", "unknown joint"))
+                for g in ("agonists", "antagonists"):
+                    for i, m in enumerate(getattr(mp, g)):
+                        if m not in ARM_MUSCLES:
+                            out.append((f"posture_loop.mapping.{j}.{g}[{i}]", f"unknown muscle {m!r}"))
+        return out
+
+    def target_radians(self, joint: str, t: np.ndarray) -> np.ndarray:
+        tc = (self.target or {})[joint]
+        y = tc.signal.evaluate(t)[0]
+        return np.radians(y) if tc.units == "deg" else y
+
+    def build(self, protocol: "Protocol", engine: "Engine", t: np.ndarray) -> "VoluntaryDrive":
+        return VoluntaryDrive(self, protocol, engine, t)
+
+
+class VoluntaryDrive:
+    """The voluntary excitation per controller period (feed-forward table + delayed PD loop)."""
+
+    def __init__(self, cfg: VoluntaryConfig, protocol: "Protocol", engine: "Engine", t: np.ndarray):
+        self.cfg = cfg
+        muscles = engine.muscle_names
+        n = len(muscles)
+        h = engine.timestep
+        joints = engine.joint_names
+        posture = protocol.model.initial_posture.radians()
+        targets = np.zeros((t.size, len(joints)))
+        for i, j in enumerate(joints):
+            if cfg.target and j in cfg.target:
+                targets[:, i] = cfg.target_radians(j, t)
+            else:
+                targets[:, i] = posture.get(j, 0.0)
+        self.targets = targets
+        ff = np.zeros((t.size, n))
+        level = np.zeros(n)
+        for i, m in enumerate(muscles):
+            if not cfg.muscles or m in cfg.muscles:
+                level[i] = cfg.level
+        if cfg.mode == "hold_posture":
+            step = max(1, int(round(1.0 / cfg.hold_samples_hz / h)))
+            ks = np.unique(np.r_[np.arange(0, t.size, step), t.size - 1])
+            samples = np.array([hold_excitations(engine, targets[k]) for k in ks])
+            for i in range(n):
+                ff[:, i] = np.interp(np.arange(t.size), ks, samples[:, i])
+        elif cfg.mode == "feedforward":
+            for i, m in enumerate(muscles):
+                if m in cfg.pattern:
+                    ff[:, i] = cfg.pattern[m].evaluate(t)[0]
+        self.feedforward = ff + level
+        self.loop = cfg.posture_loop
+        self._dy = np.zeros(len(joints))
+        self._prev = None
+        if self.loop is not None:
+            mapping = dict(DEFAULT_LOOP_MAPPING)
+            mapping.update(self.loop.mapping)
+            self.pos = np.zeros((n, len(joints)))
+            self.neg = np.zeros((n, len(joints)))
+            for c, j in enumerate(joints):
+                mp = mapping.get(j)
+                if mp is None:
+                    continue
+                for m in mp.agonists:
+                    if m in muscles:
+                        self.pos[muscles.index(m), c] = 1.0
+                for m in mp.antagonists:
+                    if m in muscles:
+                        self.neg[muscles.index(m), c] = 1.0
+            self.delay_steps = int(round(self.loop.delay / h))
+            self.h = h
+        self.jidx = list(range(len(joints)))
+
+    def excitation(self, k: int, history: Any, engine: "Engine") -> np.ndarray:
+        """The voluntary excitation to hold over the period starting at physics step ``k``."""
+        u = self.feedforward[k].copy()
+        if self.loop is None:
+            return u
+        src = max(0, k - self.delay_steps)
+        y = np.array(history.all_joints(src) if hasattr(history, "all_joints") else engine.q, dtype=float)
+        if self._prev is None:
+            self._prev = (k, y)
+        k0, y0 = self._prev
+        if k > k0:
+            raw = (y - y0) / ((k - k0) * self.h)
+            tf = self.loop.derivative_filter_time
+            alpha = (k - k0) * self.h / (tf + (k - k0) * self.h) if tf > 0 else 1.0
+            self._dy += alpha * (raw - self._dy)
+        self._prev = (k, y)
+        e = self.targets[src] - y
+        v = np.clip(self.loop.kp * e - self.loop.kd * self._dy, -1.0, 1.0)
+        return u + self.pos @ np.maximum(v, 0.0) + self.neg @ np.maximum(-v, 0.0)
+
+
+def hold_excitations(engine: "Engine", q: np.ndarray) -> np.ndarray:
+    """Minimum-effort activations holding posture ``q`` (free joints, rad) against gravity.
+
+    Static optimisation: minimise sum a_i^2 subject to sum_i r_ij F_i(a_i) = G_j(q) for every
+    free joint j, ``a`` in [minimum activation, 1], with F_i the static-equilibrium tendon force
+    of the plant's own muscle model at the posture's MTU lengths and r_ij the moment arms (MuJoCo
+    tendon Jacobian). At steady state excitation equals activation. Raises ``ValueError`` when no
+    activation pattern can hold the posture.
+    """
+    import mujoco
+
+    from arm_models.arm26 import ARM26_JOINTS, MomentArms
+
+    m = engine.model
+    d = mujoco.MjData(m)
+    d.qpos[engine._qadr] = q
+    mujoco.mj_forward(m, d)
+    gravity = d.qfrc_bias[engine._dadr].copy()  # generalized force the muscles must supply
+    full = np.array([engine.arm.spec.locked_joints.get(j, 0.0) for j in ARM26_JOINTS])
+    for i, j in enumerate(engine.joint_names):
+        full[ARM26_JOINTS.index(j)] = q[i]
+    lengths, arms = MomentArms(engine.arm.spec).at(full)
+    lmt = lengths.copy()
+    r = arms[:, [ARM26_JOINTS.index(j) for j in engine.joint_names]].copy()  # (M, J), OpenSim sign
+    muscles = engine.muscles
+    amin = muscles.params[:, 7]
+
+    def forces(a: np.ndarray) -> np.ndarray:
+        return muscles.equilibrium(a, lmt).tendon_force
+
+    def residual(a: np.ndarray) -> np.ndarray:
+        return (r.T @ forces(a) - gravity) / 10.0  # N m scaled to ~1
+
+    res = optimize.minimize(lambda a: float(a @ a), np.full(len(amin), 0.1), jac=lambda a: 2 * a,
+                            constraints=[{"type": "eq", "fun": residual}],
+                            bounds=list(zip(amin, np.ones_like(amin))), method="SLSQP",
+                            options={"ftol": 1e-10, "maxiter": 200})
+    if not res.success or np.max(np.abs(residual(res.x))) > 1e-4:
+        raise ValueError(f"voluntary.hold_posture: no activation pattern holds the posture "
+                         f"{np.degrees(q).round(2).tolist()} deg against gravity ({res.message})")
+    return np.clip(res.x, 0.0, 1.0)

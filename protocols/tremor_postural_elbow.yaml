@@ -1,0 +1,57 @@
+name: tremor_postural_elbow
+description: >-
+  Postural tremor at the elbow: the patient holds the forearm at 90 deg (shoulder locked) with
+  the static excitations that balance gravity and a slow voluntary posture loop (PD, 100 ms
+  neural delay), while a 5 Hz Parkinsonian oscillatory drive alternates between the flexors
+  (BRA, BIClong, BICshort) and the extensors (TRIlat, TRImed, TRIlong). FES sees only the
+  measured elbow angle (1 kHz, 0.05 deg noise). Variants: none, pid, predictor, asmc.
+model:
+  muscle_model: thelen
+  locked_joints: [r_shoulder_elev]
+  initial_posture:
+    units: deg
+    angles: {r_shoulder_elev: 0.0, r_elbow_flex: 90.0}
+  initial_activation: excitation
+simulation:
+  duration: 10.0
+  timestep: 0.001
+  seed: 1
+reference:
+  r_elbow_flex:
+    units: deg
+    signal: {constant: {value: 90.0}}
+voluntary:
+  mode: hold_posture
+  posture_loop: {kp: 0.4, kd: 0.04, delay: 0.1}
+tremor:
+  oscillatory_drive:
+    frequency_hz: 5.0
+    amplitude: 0.1
+    onset: 0.5
+    ramp: 0.5
+    frequency_jitter_hz: 0.2
+    amplitude_modulation: 0.1
+sensors:
+  noise_std: 0.05
+  units: deg
+controller:
+  name: pid
+  rate_hz: 1000.0
+  params: {kp: 3.0, ki: 6.0, kd: 0.15}
+  mapping:
+    r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
+metrics:
+  settle_window: 1.0
+  tremor_band_hz: [3.0, 12.0]
+variants:
+  none:
+    controller: {name: none}
+  pid:
+    controller:
+      name: pid
+      rate_hz: 1000.0
+      params: {kp: 3.0, ki: 6.0, kd: 0.15}
+      mapping:
+        r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
+outputs:
+  folder: runs/tremor_postural_elbow
