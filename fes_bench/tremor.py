@@ -300,6 +300,8 @@ def tremor_metrics(protocol: "Protocol", df, joints: Sequence[str], twin_df) -> 
     fs = 1.0 / float(t[1] - t[0])
     tr = protocol.tremor
     start = max(protocol.metrics.settle_window, getattr(tr, "onset", 0.0) + getattr(tr, "ramp", 0.0))
+    if t[-1] - start < 1.0:  # a short run (e.g. a smoke test): analyse its second half
+        start = float(t[-1]) / 2.0
     sel = t >= start
     out: dict[str, Any] = {"band_hz": list(band), "analysis_start_s": start}
     target_joints = [j for j in (joints or protocol.free_joints) if f"q.{j}" in df]
