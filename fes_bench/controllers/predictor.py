@@ -110,6 +110,8 @@ DEFAULTS: Mapping[str, Any] = {
 
 #: Keys without a default for several outputs (the SISO bounds above do not decouple).
 _MIMO_REQUIRED = ("beta_min", "beta_max", "beta_0")
+#: Keys whose ``None`` default means "none" rather than "required".
+_OPTIONAL = ("k_max", "p_matrix", "prefilter")
 
 
 def _as_array(value: Any, owner: str, key: str) -> np.ndarray:
@@ -141,15 +143,13 @@ def _per(value: Any, count: int, owner: str, key: str, *, positive: bool = False
     return a
 
 
-def _rows(value: Any, rows: int, cols: int, owner: str, key: str) -> np.ndarray:
-    """A (cols,) vector broadcast to every row, or a (rows, cols) array."""
+def _rows(value: Any, rows: int, cols: int, owner: str, key: str, *, broadcast: bool = True) -> np.ndarray:
+    """A (rows, cols) array, or one (cols,) row (used for every row if ``broadcast``)."""
     a = _as_array(value, owner, key)
-    if rows == 1 and a.shape == (cols,):
-        return a.reshape(1, cols)
-    if a.shape == (cols,) and not key.startswith("beta"):
+    if a.shape == (cols,) and (broadcast or rows == 1):
         return np.tile(a, (rows, 1))
     if a.shape != (rows, cols):
-        want = f"({cols},) or ({rows}, {cols})" if not key.startswith("beta") or rows == 1 else f"({rows}, {cols})"
+        want = f"({cols},) or ({rows}, {cols})" if broadcast or rows == 1 else f"({rows}, {cols})"
         raise ValueError(f"{owner}: {key} must have shape {want}, got {a.shape}")
     return a.copy()
 
@@ -296,8 +296,11 @@ class PredictorDesign:
         if p < 1:
             raise ValueError(f"{owner}: needs at least one output, got {n_outputs}")
         m = p
-        for key in ("h0",) + (_MIMO_REQUIRED if p > 1 else ()):
-            if params.get(key, DEFAULTS[key]) is None or (p > 1 and key in _MIMO_REQUIRED and key not in params):
+        required = [key for key in DEFAULTS if DEFAULTS[key] is None and key not in _OPTIONAL]
+        if p > 1:
+            required += _MIMO_REQUIRED
+        for key in required:
+            if params.get(key) is None:
                 raise ValueError(f"{owner}: parameter {key} is required")
         par = {**DEFAULTS, **params}
         dt = _positive(sample_time, owner, "sample_time")
@@ -347,9 +350,9 @@ class PredictorDesign:
         lo[:, :n] = _rows(par["alpha_min"], p, n, owner, "alpha_min")
         hi[:, :n] = _rows(par["alpha_max"], p, n, owner, "alpha_max")
         th0[:, :n] = _rows(par["alpha_0"], p, n, owner, "alpha_0")
-        lo[:, n : q - 1] = _rows(par["beta_min"], p, n * m, owner, "beta_min")
-        hi[:, n : q - 1] = _rows(par["beta_max"], p, n * m, owner, "beta_max")
-        th0[:, n : q - 1] = _rows(par["beta_0"], p, n * m, owner, "beta_0")
+        lo[:, n : q - 1] = _rows(par["beta_min"], p, n * m, owner, "beta_min", broadcast=False)
+        hi[:, n : q - 1] = _rows(par["beta_max"], p, n * m, owner, "beta_max", broadcast=False)
+        th0[:, n : q - 1] = _rows(par["beta_0"], p, n * m, owner, "beta_0", broadcast=False)
         lo[:, q - 1] = _per(par["sigma_min"], p, owner, "sigma_min")
         hi[:, q - 1] = _per(par["sigma_max"], p, owner, "sigma_max")
         th0[:, q - 1] = _per(par["sigma_0"], p, owner, "sigma_0")

@@ -452,3 +452,22 @@ def test_wrapper_rejects_wrong_context():
     ctrl.reset(Observation(t=1.0, q=np.zeros(1), applied=np.zeros(1)), ref)
     with pytest.raises(ValueError, match="time went backwards"):
         ctrl.compute(Observation(t=0.5, q=np.zeros(1), applied=np.zeros(1)), ref)
+
+
+def test_other_sample_intervals_use_their_own_discretisation():
+    """A 2 ms step of a 1 ms design is exactly a step of the 2 ms design (same sub-steps)."""
+    d1 = design()
+    d2 = PredictorDesign.from_params(EXAMPLE_581, 2e-3)
+    y, u, r = np.array([0.3]), np.array([0.5]), np.array([0.4])
+    s1 = s2 = initial_state(d1, [0.1], [0.2])
+    for _ in range(20):
+        s1, u1, _ = predictor_step(d1, s1, y, u, r, 2e-3)
+        s2, u2, _ = predictor_step(d2, s2, y, u, r, 2e-3)
+    np.testing.assert_array_equal(s1.vector, s2.vector)
+    s3, _, _ = predictor_step(d1, s1, y, u, r, 1e-3)
+    assert not np.array_equal(s3.vector, s1.vector)
+    s4, u4, _ = predictor_step(d1, s1, y, u, r, 0.0)  # dt = 0 recomputes the command only
+    np.testing.assert_array_equal(s4.theta, s1.theta)
+    np.testing.assert_array_equal(s4.x_hat, s1.x_hat)
+    with pytest.raises(ValueError, match="dt must be >= 0"):
+        predictor_step(d1, s1, y, u, r, -1e-3)
