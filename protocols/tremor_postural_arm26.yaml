@@ -1,0 +1,58 @@
+name: tremor_postural_arm26
+description: >-
+  Postural tremor of the whole arm: both joints free, the patient holds shoulder elevation 20 deg
+  and elbow 90 deg with static holding excitations and a slow voluntary loop (100 ms delay); a
+  5 Hz oscillatory drive alternates between the flexors (BRA, BIClong, BICshort) and the extensors
+  (TRIlat, TRImed, TRIlong), and through the biarticular BIClong and TRIlong it shakes the shoulder
+  too. FES sees only the measured joint angles. Variants: none, pid (and the adaptive controllers).
+model:
+  muscle_model: thelen
+  initial_posture:
+    units: deg
+    angles: {r_shoulder_elev: 20.0, r_elbow_flex: 90.0}
+  initial_activation: excitation
+simulation:
+  duration: 10.0
+  timestep: 0.001
+  seed: 3
+reference:
+  r_shoulder_elev:
+    units: deg
+    signal: {constant: {value: 20.0}}
+  r_elbow_flex:
+    units: deg
+    signal: {constant: {value: 90.0}}
+voluntary:
+  mode: hold_posture
+  posture_loop: {kp: 0.4, kd: 0.04, delay: 0.1}
+tremor:
+  oscillatory_drive:
+    frequency_hz: 5.0
+    amplitude: 0.1
+    onset: 0.5
+    ramp: 0.5
+    frequency_jitter_hz: 0.2
+    amplitude_modulation: 0.1
+sensors:
+  noise_std: 0.05
+  units: deg
+controller:
+  name: pid
+  rate_hz: 1000.0
+  params: {kp: 3.0, ki: 6.0, kd: 0.15}
+  mapping:
+    r_shoulder_elev: {agonists: [BIClong], antagonists: [TRIlong]}
+    r_elbow_flex: {agonists: [BRA, BICshort], antagonists: [TRIlat, TRImed]}
+variants:
+  none:
+    controller: {name: none}
+  pid:
+    controller:
+      name: pid
+      rate_hz: 1000.0
+      params: {kp: 3.0, ki: 6.0, kd: 0.15}
+      mapping:
+        r_shoulder_elev: {agonists: [BIClong], antagonists: [TRIlong]}
+        r_elbow_flex: {agonists: [BRA, BICshort], antagonists: [TRIlat, TRImed]}
+outputs:
+  folder: runs/tremor_postural_arm26
