@@ -1,14 +1,13 @@
 """Shared helpers for the OpenSim 4.6 reference scripts (run with /work/osim-venv, not the project venv).
 
 These scripts need the ``opensim`` Python package (cp311 wheel from PyPI); the project itself
-never imports OpenSim. Every script takes ``--model`` (path to Arm26 ``arm26.osim``) and
-``--out`` (output folder, default ``tests/data/opensim_extra``).
+never imports OpenSim. Every script takes ``--model`` (path to Arm26 ``arm26.osim``); those that
+write files take ``--out`` (output folder, default ``tests/data/opensim_extra``).
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -21,20 +20,6 @@ ELBOW: str = "r_elbow_flex"
 REPO_ROOT: Path = Path(__file__).resolve().parents[2]
 DEFAULT_MODEL: Path = Path("/work/shared/reference/arm26.osim")
 DEFAULT_OUT: Path = REPO_ROOT / "tests" / "data" / "opensim_extra"
-
-# Properties copied from each Thelen2003Muscle onto its Millard2012EquilibriumMuscle replacement;
-# every other Millard property stays at OpenSim's default (damped fiber, fiber_damping 0.1,
-# default curves), as for the shipped reference files.
-MILLARD_COPIED: tuple[str, ...] = (
-    "max_isometric_force",
-    "optimal_fiber_length",
-    "tendon_slack_length",
-    "pennation_angle_at_optimal",
-    "max_contraction_velocity",
-    "activation_time_constant",
-    "deactivation_time_constant",
-)
-
 
 def parse_args(
     doc: str | None, add_arguments: Callable[[argparse.ArgumentParser], None] | None = None
@@ -55,11 +40,6 @@ def quiet_logs() -> None:
     osim.Logger.setLevelString("error")
 
 
-def deg(value: float) -> float:
-    """Degrees to radians, exactly as ``math.radians``."""
-    return math.radians(value)
-
-
 def load_thelen(model_path: Path) -> osim.Model:
     """The Arm26 model as shipped (six Thelen2003Muscle)."""
     return osim.Model(os.fspath(model_path))
@@ -68,8 +48,11 @@ def load_thelen(model_path: Path) -> osim.Model:
 def load_millard(model_path: Path) -> osim.Model:
     """Arm26 with each Thelen2003Muscle swapped for a Millard2012EquilibriumMuscle.
 
-    The replacement keeps the muscle's name and GeometryPath (path points and wraps) and the
-    properties in ``MILLARD_COPIED``; everything else is Millard's default.
+    The replacement keeps the muscle's name, its GeometryPath (path points and wraps),
+    max_isometric_force, optimal_fiber_length, tendon_slack_length, pennation_angle_at_optimal,
+    max_contraction_velocity and the activation / deactivation time constants; every other
+    property stays at Millard's default (damped fiber, fiber_damping 0.1, default curves), as
+    for the shipped reference files. The muscle order of the force set is kept.
     """
     model = osim.Model(os.fspath(model_path))
     forces = model.updForceSet()
