@@ -36,7 +36,11 @@ def parse_args(
 
 
 def quiet_logs() -> None:
-    """Silence OpenSim's log below errors (missing .vtp meshes, file-format update notices)."""
+    """Silence OpenSim's log below errors (missing .vtp meshes, file-format update notices).
+
+    Also drops the default ``opensim.log`` file sink, which would litter the working directory.
+    """
+    osim.Logger.removeFileSink()
     osim.Logger.setLevelString("error")
 
 
