@@ -547,6 +547,9 @@ def check_protocol(p: Protocol, problems: Problems) -> None:
         params_type = getattr(cls, "Params", None)
         if params_type is not None:
             convert_dataclass(dict(c.params), params_type, "controller.params", problems)
+        elif hasattr(cls, "validate_params") and c.rate_hz > 0:
+            for msg in cls.validate_params(dict(c.params), 1.0 / c.rate_hz, p.controlled_joints):
+                problems.add("controller.params", msg)
         if "joint" in cls.command_kinds and "muscle" not in cls.command_kinds and m.actuation == "muscles":
             for j in p.controlled_joints:
                 if j not in c.mapping:

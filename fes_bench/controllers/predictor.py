@@ -1197,6 +1197,16 @@ class _PredictorBase(Controller):
         if len(joints) < 1:
             raise ValueError(f"{self.name}: needs at least one controlled joint")
 
+    @classmethod
+    def validate_params(cls, params: Mapping[str, Any], sample_time: float, joints: tuple[str, ...]) -> list[str]:
+        """Problems with ``params`` for these joints (empty when the design can be built)."""
+        try:
+            cls._check_joints(cls, joints)  # type: ignore[arg-type]
+            PredictorDesign.from_params(params, sample_time, len(joints), cls.name)
+        except ValueError as exc:
+            return [str(exc)]
+        return []
+
     def reset(self, obs: Observation, ref: ReferenceSample) -> None:
         """Filters at rest for the measured posture, ``theta = theta_0`` (``initial_state``)."""
         self._z = initial_state(self.design, obs.q, ref.r, obs.applied).vector.copy()

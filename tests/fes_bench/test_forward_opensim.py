@@ -4,7 +4,9 @@ References: ``tests/data/forward_elbow_slow_{thelen,millard}_opensim.csv`` (the 
 validation cases, reproduced by ``protocols/validation/*.yaml``) and the further cases in
 ``tests/data/opensim_extra/`` (other postures, faster and tremor-like excitations, the shoulder
 free; both muscle models), made the same way with OpenSim's Manager (Runge-Kutta-Merson,
-accuracy 1e-6) by ``tools/opensim_reference/forward.py``; see the READMEs there.
+accuracy 1e-6) by ``tools/opensim_reference/forward.py``; see the READMEs there. Each extra case
+is compared while OpenSim's own solution is valid (elbow within its range, no crossing of
+OpenSim's wrap jumps; ``cases.json`` records when that ends).
 
 Bars: joint angle RMS error <= 1.0 deg and max <= 3 deg; every muscle's activation RMS error
 <= 0.005; tendon force RMS error <= 2% of its max isometric force.
@@ -28,11 +30,14 @@ MUSCLES = ("TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA")
 F0 = {"TRIlong": 798.52, "TRIlat": 624.3, "TRImed": 624.3, "BIClong": 624.3, "BICshort": 435.56, "BRA": 987.26}
 
 
-def check_against(df: pd.DataFrame, ref: pd.DataFrame, joints) -> dict[str, float]:
+def check_against(df: pd.DataFrame, ref: pd.DataFrame, joints, until: float | None = None) -> dict[str, float]:
     ref = to_fes_bench_names(ref)
     t = df["time"].to_numpy()
     assert np.allclose(ref["time"].to_numpy()[: len(t)], t, atol=1e-9), "reference and run sampled differently"
     ref = ref.iloc[: len(t)]
+    if until is not None:
+        keep = t <= until
+        df, ref = df[keep], ref[keep]
     figures = {}
     for j in joints:
         e = np.degrees(df[f"q.{j}"].to_numpy() - ref[f"q.{j}"].to_numpy())
@@ -93,6 +98,12 @@ def test_further_opensim_cases(name, model, case):
     result = run_protocol(protocol_from_tree(tree))
     ref = pd.read_csv(EXTRA / case["files"][model])
     joints = [j for j in ("r_shoulder_elev", "r_elbow_flex") if j not in case["locked_joints"]]
-    figures = check_against(result.timeseries, ref, joints)
+    # OpenSim's ground truth holds while the elbow stays in its 0..130 deg range and the shoulder
+    # does not cross one of OpenSim's own TRIlong/BIClong wrap jumps (cases.json "validity").
+    validity = case["validity"][model]
+    ends = [validity["elbow_leaves_0_130_deg_at_s"]] + [c["times_s"][0] for c in validity["shoulder_path_jump_crossings"]]
+    ends = [e for e in ends if e is not None]
+    until = min(ends) if ends else None
+    figures = check_against(result.timeseries, ref, joints, until)
     print(name, model, {k: round(v, 4) for k, v in figures.items()})
     assert_bars(figures)
