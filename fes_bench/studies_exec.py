@@ -1,0 +1,423 @@
+"""Running a study's protocols: the per-run worker function and the executors.
+
+``run_task`` turns one ``RunTask`` (a plain protocol tree and its identifiers) into one row
+of ``runs.parquet``: it builds the protocol (so the perturbed model is compiled from its
+spec), runs it and flattens its metrics; a divergence or any other exception becomes a
+failed row with its message instead of an exception. It is a pure function of the task, so
+results are identical whichever executor ran them.
+
+Executors yield lists of rows as runs finish:
+
+- ``SerialExecutor``: in this process (tests, debugging);
+- ``LocalExecutor``: a pool of ``spawn``-ed worker processes on this machine (numba's
+  threading does not survive ``fork``); a worker that dies loses only its runs in flight,
+  which are retried once on a fresh worker before being recorded as failed;
+- ``DaskExecutor``: a ``dask.distributed`` ``LocalCluster`` (processes, one thread each) or
+  an existing scheduler (``tcp://HOST:8786``); the workers need fes-bench installed and the
+  protocol's files at the same paths.
+
+This module imports nothing heavy at the top: spawned workers import it first.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import os
+import socket
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+#: Columns of every row, in order (then ``param.*``, then ``metric.*``).
+ROW_COLUMNS = ("run_id", "sample", "controller", "controller_name", "status", "error", "seed", "study_seed",
+               "wall_time_s", "worker")
+#: Columns that depend on where and how fast a run ran (not on its seed and parameters).
+VOLATILE_COLUMNS = ("wall_time_s", "worker")
+STATUS_OK = "ok"
+STATUS_DIVERGED = "diverged"
+STATUS_ERROR = "error"
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run of a study: a complete protocol tree (perturbed, seeded) and its identifiers.
+
+    Attributes:
+        run_id: ``<sample>-<controller label>``, unique in the study.
+        sample: index of the sampled patient.
+        controller: controller label; ``controller_name`` its registered name.
+        seed: the run's ``simulation.seed``; ``study_seed`` the study's.
+        params: the sampled value of each parameter (relative changes as fractions).
+        tree: the protocol as plain data.
+        base_dir: folder that relative file paths in the protocol are resolved against.
+        source: the base protocol file (for messages).
+        batch: may be stepped with other open-loop runs of the same structure.
+    """
+
+    run_id: str
+    sample: int
+    controller: str
+    controller_name: str
+    seed: int
+    study_seed: int
+    params: Mapping[str, Any]
+    tree: Mapping[str, Any]
+    base_dir: str
+    source: str
+    batch: bool = True
+
+
+def flatten_metrics(metrics: Mapping[str, Any], prefix: str = "metric.") -> dict[str, Any]:
+    """Nested metrics -> ``{"metric.a.b.c": value}``: numbers as float (None -> NaN), names as str."""
+    out: dict[str, Any] = {}
+
+    def walk(node: Any, name: str) -> None:
+        if isinstance(node, Mapping):
+            for k, v in node.items():
+                walk(v, f"{name}.{k}" if name else str(k))
+        elif node is None:
+            out[prefix + name] = math.nan
+        elif isinstance(node, str):
+            out[prefix + name] = node
+        elif isinstance(node, (bool, int, float)) or hasattr(node, "__float__") and not hasattr(node, "__len__"):
+            out[prefix + name] = float(node)
+        # arrays and lists (spectra) are not summary metrics: left out
+
+    walk(metrics, "")
+    return out
+
+
+def _worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _base_row(task: RunTask) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "run_id": task.run_id, "sample": task.sample, "controller": task.controller,
+        "controller_name": task.controller_name, "status": STATUS_ERROR, "error": None, "seed": task.seed,
+        "study_seed": task.study_seed, "wall_time_s": math.nan, "worker": _worker_name(),
+    }
+    row.update({f"param.{k}": v for k, v in task.params.items()})
+    return row
+
+
+def failed_row(task: RunTask, message: str, status: str = STATUS_ERROR) -> dict[str, Any]:
+    row = _base_row(task)
+    row["status"], row["error"] = status, message
+    return row
+
+
+def run_task(task: RunTask) -> dict[str, Any]:
+    """Run one study run; never raises for a failing run (the row says why it failed)."""
+    from pathlib import Path
+
+    from .config import protocol_from_tree
+    from .engine import SimulationDiverged
+    from .runner import run_protocol
+    from .schema import ConfigError
+
+    t0 = time.perf_counter()
+    row = _base_row(task)
+    try:
+        protocol = protocol_from_tree(dict(task.tree), source=f"{task.source} [run {task.run_id}]",
+                                      base=Path(task.base_dir))
+        result = run_protocol(protocol)
+        row.update(flatten_metrics(result.metrics))
+        row["status"] = STATUS_OK
+    except SimulationDiverged as exc:
+        row["status"], row["error"] = STATUS_DIVERGED, str(exc)
+    except ConfigError as exc:
+        row["status"], row["error"] = STATUS_ERROR, f"invalid protocol: {exc}"
+    except Exception as exc:  # noqa: BLE001 - a failing run is a result, the study goes on
+        row["status"], row["error"] = STATUS_ERROR, f"{type(exc).__name__}: {exc}"
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def run_tasks(tasks: Sequence[RunTask]) -> list[dict[str, Any]]:
+    """Rows of several tasks: open-loop runs sharing a model structure go through the batch
+    engine together (``fes_bench.studies_batch``), the others one by one."""
+    from .studies_batch import run_batchable
+
+    rows, rest = run_batchable([t for t in tasks if t.batch])
+    rest = list(rest) + [t for t in tasks if not t.batch]
+    order = {t.run_id: i for i, t in enumerate(tasks)}
+    rows += [run_task(t) for t in rest]
+    return sorted(rows, key=lambda r: order[r["run_id"]])
+
+
+# ----------------------------------------------------------------------------- executors
+def parse_executor(spec: str) -> tuple[str, str | None]:
+    """``local`` | ``serial`` | ``dask`` | ``dask=tcp://HOST:PORT`` -> (kind, address)."""
+    if spec in ("local", "serial", "dask"):
+        return spec, None
+    if spec.startswith("dask="):
+        address = spec[len("dask="):]
+        if "://" not in address:
+            raise ValueError(f"--executor {spec}: expected dask=tcp://HOST:PORT")
+        return "dask", address
+    raise ValueError(f"--executor {spec!r}: expected local, dask or dask=tcp://HOST:8786")
+
+
+def make_executor(spec: str, workers: int | None = None) -> "Executor":
+    kind, address = parse_executor(spec)
+    if kind == "serial":
+        return SerialExecutor()
+    if kind == "local":
+        return LocalExecutor(workers)
+    return DaskExecutor(address, workers)
+
+
+class Executor:
+    """Runs tasks and yields lists of finished rows; ``should_stop`` ends it early."""
+
+    def run(self, tasks: Sequence[RunTask], should_stop: Callable[[], bool] | None = None
+            ) -> Iterator[list[dict[str, Any]]]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> "Executor":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def batches(tasks: Sequence[RunTask], size: int) -> list[list[RunTask]]:
+    """Tasks grouped for ``run_tasks``: batchable tasks of one structure together, in order.
+
+    Non-batchable tasks go alone. ``size`` bounds a group.
+    """
+    from .studies_batch import structure_key
+
+    groups: dict[Any, list[RunTask]] = collections.OrderedDict()
+    out: list[list[RunTask]] = []
+    for t in tasks:
+        key = structure_key(t) if t.batch else None
+        if key is None:
+            out.append([t])
+            continue
+        g = groups.setdefault(key, [])
+        g.append(t)
+        if len(g) == size:
+            out.append(groups.pop(key))
+    out += list(groups.values())
+    return out
+
+
+class SerialExecutor(Executor):
+    """Every run in this process, one after the other."""
+
+    def __init__(self, batch_size: int = 16):
+        self.batch_size = batch_size
+
+    def run(self, tasks, should_stop=None):
+        for group in batches(tasks, self.batch_size):
+            if should_stop is not None and should_stop():
+                return
+            yield run_tasks(group)
+
+
+@dataclass
+class _Worker:
+    process: Any
+    conn: Any
+    queue: collections.deque = field(default_factory=collections.deque)
+
+
+def _worker_main(conn: Any) -> None:
+    """A spawned worker: receive task groups, send back rows, until told to stop."""
+    import signal
+    import warnings
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides what an interrupt stops
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    warnings.filterwarnings("ignore", message=".*DISPLAY environment variable.*")
+    warnings.filterwarnings("ignore", category=UserWarning, module="glfw")
+    import fes_bench.runner  # noqa: F401  (import the simulation stack before the first task)
+
+    while True:
+        try:
+            group = conn.recv()
+        except (EOFError, OSError):
+            return
+        if group is None:
+            return
+        try:
+            rows = run_tasks(group)
+        except BaseException as exc:  # noqa: BLE001 - report, never die silently
+            rows = [failed_row(t, f"worker error: {type(exc).__name__}: {exc}") for t in group]
+        try:
+            conn.send(rows)
+        except (EOFError, OSError, BrokenPipeError):
+            return
+
+
+class LocalExecutor(Executor):
+    """A pool of ``spawn``-ed processes on this machine, one run (or batch) at a time each.
+
+    Each worker holds at most ``depth`` task groups (one running, the next queued), so a
+    crash or an interrupt loses at most ``workers * depth`` groups, never a recorded row.
+    Workers start at construction, so their imports overlap with the parent's work.
+    """
+
+    def __init__(self, workers: int | None = None, depth: int = 2, batch_size: int = 8):
+        import multiprocessing
+
+        self.n = max(1, workers or os.cpu_count() or 1)
+        self.depth = depth
+        self.batch_size = batch_size
+        self._ctx = multiprocessing.get_context("spawn")
+        self._workers: list[_Worker] = [self._start() for _ in range(self.n)]
+
+    def _start(self) -> _Worker:
+        parent, child = self._ctx.Pipe()
+        env = {"NUMBA_NUM_THREADS": "1"}
+        saved = {k: os.environ.get(k) for k in env}
+        os.environ.update(env)  # spawn copies the environment at start
+        try:
+            proc = self._ctx.Process(target=_worker_main, args=(child,), daemon=True, name="fes-bench-study-worker")
+            proc.start()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        child.close()
+        return _Worker(proc, parent)
+
+    def run(self, tasks, should_stop=None):
+        from multiprocessing.connection import wait
+
+        groups = collections.deque(batches(tasks, self.batch_size))
+        attempts: collections.Counter = collections.Counter()
+
+        def feed(w: _Worker) -> None:
+            while groups and len(w.queue) < self.depth:
+                g = groups.popleft()
+                w.queue.append(g)
+                w.conn.send(g)
+
+        for w in self._workers:
+            feed(w)
+        while any(w.queue for w in self._workers):
+            if should_stop is not None and should_stop():
+                return
+            busy = [w for w in self._workers if w.queue]
+            ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=0.25)
+            if not ready:
+                continue
+            rows: list[dict[str, Any]] = []
+            for i, w in enumerate(list(self._workers)):
+                if not w.queue:
+                    continue
+                got_any = False
+                try:
+                    while w.queue and w.conn.poll():
+                        rows += w.conn.recv()
+                        w.queue.popleft()
+                        got_any = True
+                except (EOFError, OSError):
+                    pass
+                if not w.process.is_alive() and w.queue:
+                    rows += self._lost(w, i, groups, attempts)
+                    continue
+                if got_any:
+                    feed(w)
+            if rows:
+                yield rows
+
+    def _lost(self, w: _Worker, i: int, groups: collections.deque, attempts: collections.Counter
+              ) -> list[dict[str, Any]]:
+        """A worker died with groups in flight: retry them once on a fresh worker."""
+        code = w.process.exitcode
+        rows = []
+        running, queued = w.queue[0], list(w.queue)[1:]
+        key = tuple(t.run_id for t in running)
+        attempts[key] += 1
+        if attempts[key] >= 2:
+            rows = [failed_row(t, f"worker process died twice running this run (exit code {code})") for t in running]
+        else:
+            groups.appendleft(running)
+        for g in reversed(queued):
+            groups.appendleft(g)
+        w.conn.close()
+        self._workers[i] = self._start()
+        return rows
+
+    def close(self) -> None:
+        for w in self._workers:
+            if w.process.is_alive() and not w.queue:
+                try:
+                    w.conn.send(None)
+                except (OSError, BrokenPipeError):
+                    pass
+        deadline = time.monotonic() + 2.0
+        for w in self._workers:
+            if w.queue:  # interrupted with runs in flight: they are lost by design
+                w.process.terminate()
+            w.process.join(max(0.0, deadline - time.monotonic()))
+            if w.process.is_alive():
+                w.process.kill()
+                w.process.join(1.0)
+            w.conn.close()
+        self._workers = []
+
+
+class DaskExecutor(Executor):
+    """Tasks on a ``dask.distributed`` cluster: a new ``LocalCluster`` or an existing scheduler."""
+
+    def __init__(self, address: str | None = None, workers: int | None = None, batch_size: int = 8):
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        self.batch_size = batch_size
+        self.cluster = None
+        if address is None:
+            self.cluster = LocalCluster(n_workers=max(1, workers or os.cpu_count() or 1), threads_per_worker=1,
+                                        processes=True, dashboard_address=None, silence_logs=logging.ERROR,
+                                        env={"NUMBA_NUM_THREADS": "1", "MUJOCO_GL": "egl"})
+            self.client = Client(self.cluster)
+        else:
+            self.client = Client(address, timeout=30)
+
+    def run(self, tasks, should_stop=None):
+        import uuid
+
+        from distributed import wait
+
+        token = uuid.uuid4().hex[:8]
+        groups = batches(tasks, self.batch_size)
+        futures = {self.client.submit(run_tasks, g, key=f"fes-bench-study-{g[0].run_id}-{token}", pure=False): g
+                   for g in groups}
+        pending = set(futures)
+        try:
+            while pending:
+                if should_stop is not None and should_stop():
+                    return
+                try:
+                    done, _ = wait(list(pending), timeout=0.25, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    continue
+                rows: list[dict[str, Any]] = []
+                for f in done:
+                    pending.discard(f)
+                    try:
+                        rows += f.result()
+                    except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: recorded, the study goes on
+                        rows += [failed_row(t, f"dask: {type(exc).__name__}: {exc}") for t in futures[f]]
+                if rows:
+                    yield rows
+        finally:
+            if pending:
+                self.client.cancel(list(pending))
+
+    def close(self) -> None:
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
