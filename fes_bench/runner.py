@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -105,6 +106,43 @@ def make_controller(protocol: Protocol, engine: Engine) -> Controller:
                 "locked_joints": dict(engine.arm.spec.locked_joints)},
     )
     return cls(params, context)
+
+
+_MODE_JOINT, _MODE_MUSCLE, _MODE_OTHER = 0, 1, 2
+
+
+@numba.njit(cache=True, nogil=True)
+def _combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop):
+    """Command -> FES excitations -> total drive, clipped; logs filled for rows k:stop.
+
+    ``mode`` 0: signed joint commands saturated to [-1, 1], split by the mapping matrices;
+    1: per-muscle excitations saturated to [0, 1]; 2: no FES term (open loop or torques).
+    Returns the applied (saturated) command.
+    """
+    nm = passive.shape[1]
+    fes = np.zeros(nm)
+    if mode == 0:
+        applied_cmd = np.minimum(np.maximum(cmd, -1.0), 1.0)
+        for i in range(nm):
+            acc = 0.0
+            for j in range(applied_cmd.shape[0]):
+                v = applied_cmd[j]
+                acc += pos[i, j] * v if v > 0.0 else -neg[i, j] * v
+            fes[i] = acc
+    elif mode == 1:
+        applied_cmd = np.minimum(np.maximum(cmd, 0.0), 1.0)
+        fes[:] = cmd
+    else:
+        applied_cmd = cmd.copy()
+    for row in range(k, stop):
+        if mode != 2:
+            cmd_log[row, :] = applied_cmd
+            fes_log[row, :] = fes
+        for i in range(nm):
+            x = passive[row, i] + vol[i] + fes[i]
+            requested[row, i] = x
+            applied[row, i] = min(max(x, 0.0), 1.0)
+    return applied_cmd
 
 
 class _TrueAngles:
@@ -237,11 +275,18 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
     history = _TrueAngles(out, qcols, engine, jidx)
     report_every = max(1, nsteps // 200)
     full = None
+    int_names: tuple[str, ...] | None = None
+    int_log = None
+    qadr_ctrl = engine._qadr[jidx]
+    ideal_sensor = sensor.ideal
+    data_qpos = engine.data.qpos
+    mode = _MODE_JOINT if joint_to_muscles else (_MODE_MUSCLE if ctrl_kind == "muscle" else _MODE_OTHER)
+    zeros_m = np.zeros(nm)
     for k in range(0, nsteps, every):
         history.now = k
         n = min(every, nsteps - k)
         stop = k + n + 1 if k + n == nsteps else k + n
-        y = sensor.measure(history, k)
+        y = data_qpos[qadr_ctrl] if ideal_sensor else sensor.measure(history, k)
         if observes_full:
             full = dict(q_all=engine.q, qdot_all=engine.qdot, activation=engine.activation.copy(),
                         fiber_length=engine.fiber_length.copy(), tendon_force=engine.tendon_force.copy(),
@@ -252,34 +297,18 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
         ref = ReferenceSample(r[k], rd[k], rdd[k])
         if k == 0:
             controller.reset(obs, ref)
+        vol = zeros_m
+        if drives.voluntary is not None:
+            vol = drives.voluntary.excitation(k, history, engine)
+            vol_log[k:stop] = vol
         if open_loop_cmd is not None:
             cmd_log[k:stop] = open_loop_cmd[k:stop]
             if ctrl_kind == "muscle":
                 fes_log[k:stop] = open_loop_cmd[k:stop]
-            fes = None
+            _combine(_MODE_OTHER, zeros_m, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
         else:
-            cmd = np.asarray(controller.compute(obs, ref), dtype=float)
-            if joint_to_muscles:
-                applied_cmd = np.minimum(np.maximum(cmd, -1.0), 1.0)
-                fes = pos @ np.maximum(applied_cmd, 0.0) + neg @ np.maximum(-applied_cmd, 0.0)
-            elif ctrl_kind == "muscle":
-                fes = cmd
-                applied_cmd = np.minimum(np.maximum(cmd, 0.0), 1.0)
-            else:
-                fes = None
-                applied_cmd = cmd
-            cmd_log[k:stop] = applied_cmd
-            if fes is not None:
-                fes_log[k:stop] = fes
-        block = requested[k:stop]
-        block[:] = passive[k:stop]
-        if fes is not None:
-            block += fes
-        if drives.voluntary is not None:
-            vol = drives.voluntary.excitation(k, history, engine)
-            block += vol
-            vol_log[k:stop] = vol
-        np.minimum(np.maximum(block, 0.0, out=applied[k:stop]), 1.0, out=applied[k:stop])
+            cmd = np.asarray(controller.compute(obs, ref), dtype=np.float64)
+            applied_cmd = _combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
         tq = None
         if torque is not None:
             tq = torque[k:stop]
@@ -287,13 +316,13 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
                 tq[:] = tremor_torque[k:stop] + applied_cmd
         engine.advance(applied[k:stop], n, out, k, tq)
         meas_log[k:stop] = y
-        values = controller.internals()
-        if values:
-            for key, value in values.items():
-                arr = internals.get(key)
-                if arr is None:
-                    arr = internals[key] = np.full(nsteps + 1, np.nan)
-                arr[k:stop] = value
+        if int_names is None:
+            int_names = tuple(controller.internal_names())
+            int_log = np.full((nsteps + 1, len(int_names)), np.nan)
+            for i, key in enumerate(int_names):
+                internals[key] = int_log[:, i]
+        if int_names:
+            int_log[k:stop] = controller.internal_values()
         if progress is not None and (k // every) % report_every == 0:
             progress(k / nsteps)
         if observer is not None:

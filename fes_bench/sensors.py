@@ -36,6 +36,8 @@ class AngleSensor:
         scale = math.radians(1.0) if config.units == "deg" else 1.0
         self.noise_std = config.noise_std * scale
         self.quantum = config.quantization * scale
+        #: True when the measurement is the true angle of the current step.
+        self.ideal = self.every == 1 and self.delay_steps == 0 and self.noise_std == 0 and self.quantum == 0
         samples = nsteps // self.every + 2
         self._noise = rng.normal(0.0, self.noise_std, size=(samples, n)) if self.noise_std > 0 else None
 

@@ -115,6 +115,14 @@ class Controller(abc.ABC):
         """Internal signals to record this sample (``controller.<name>.<key>`` columns)."""
         return {}
 
+    def internal_names(self) -> tuple[str, ...]:
+        """Names of the recorded internals (fixed after ``reset``), in ``internal_values`` order."""
+        return tuple(self.internals())
+
+    def internal_values(self) -> np.ndarray:
+        """The internals as one vector (the runner's fast path; override when cheaper)."""
+        return np.fromiter(self.internals().values(), dtype=float)
+
     def metrics(self) -> Mapping[str, Any]:
         """Extra controller-specific metrics for ``metrics.json`` (at the end of a run)."""
         return {}

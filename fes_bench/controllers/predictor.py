@@ -1258,6 +1258,14 @@ class _PredictorBase(Controller):
             return {}
         return dict(zip(self._internal_keys, self._z[self._internal_index].tolist()))
 
+    def internal_names(self) -> tuple[str, ...]:
+        return self._internal_keys
+
+    def internal_values(self) -> np.ndarray:
+        if self._z is None:
+            return np.full(len(self._internal_keys), np.nan)
+        return self._z[self._internal_index]
+
     def metrics(self) -> Mapping[str, Any]:
         """Per joint: fraction of samples with a saturated command, RMS prediction error
         ``y - y_hat`` and RMS model-following error ``y - y_m`` (rad), over the run."""

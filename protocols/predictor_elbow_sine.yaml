@@ -1,0 +1,45 @@
+name: predictor_elbow_sine
+description: >-
+  Dissertation section 5.9: the adaptive predictor-based output-feedback controller tracks
+  25 sin(t) + 90 deg at the elbow (shoulder locked) with TRIlat and TRImed against BRA, Thelen
+  muscles, Delta(s) = (s+10)^4, gamma = 5e5, k_C = 100, Lambda(s) = s(s+1.2)(s+1.3)(s+1.5),
+  the printed projection bounds and initial values. The controller measures only the elbow
+  angle and knows the command it applied.
+model:
+  muscle_model: thelen
+  locked_joints: [r_shoulder_elev]
+  initial_posture:
+    units: deg
+    angles: {r_shoulder_elev: 0.0, r_elbow_flex: 90.0}
+  initial_activation: 0.01
+simulation:
+  duration: 10.0
+  timestep: 0.001
+  seed: 0
+reference:
+  r_elbow_flex:
+    units: deg
+    signal: {sine: {amplitude: 25.0, angular_frequency: 1.0, offset: 90.0}}
+controller:
+  name: predictor
+  rate_hz: 1000.0
+  params:
+    filter_polynomial: [1, 40, 600, 4000, 10000]
+    control_polynomial: [1, 4.0, 5.31, 2.34, 0.0]
+    gamma: 500000.0
+    k_c: 100.0
+    h0: 25000.0
+    alpha_min: [-100, -100, -100, -100]
+    alpha_max: [100, 100, 100, 100]
+    alpha_0: [-4, 6, -4, 1]
+    beta_min: [0, 0, 0, -100]
+    beta_max: [0, 0, 0, 100]
+    beta_0: [0, 0, 0, 1]
+    sigma_min: -30.0
+    sigma_max: 30.0
+    sigma_0: 0.0
+    u_max: 1.0
+  mapping:
+    r_elbow_flex: {agonists: [BRA], antagonists: [TRIlat, TRImed]}
+outputs:
+  folder: runs/predictor_elbow_sine
