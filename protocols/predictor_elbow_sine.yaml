@@ -28,7 +28,8 @@ controller:
     control_polynomial: [1, 4.0, 5.31, 2.34, 0.0]
     gamma: 500000.0
     k_c: 100.0
-    h0: 25000.0
+    # h0 is not printed in section 5.9; 1e-3 gives k(t) ~ 2 sqrt(gamma h0) ~ 45 1/s (docs/predictor.md)
+    h0: 0.001
     alpha_min: [-100, -100, -100, -100]
     alpha_max: [100, 100, 100, 100]
     alpha_0: [-4, 6, -4, 1]
