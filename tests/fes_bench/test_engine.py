@@ -85,3 +85,30 @@ def test_nan_state_is_caught():
     engine.fiber_length[2] = np.nan
     with pytest.raises(SimulationDiverged, match="TRImed"):
         engine.run(np.full((3, 6), 0.1))
+
+
+def test_batch_engine_matches_single_runs():
+    """Batch mode steps perturbed instances exactly as separate single runs would."""
+    from arm_models.arm26 import compile_arm
+    from fes_bench.engine import BatchEngine
+    from fes_bench.plant import arm_spec, muscle_model
+    from muscles import Thelen2003Muscle
+
+    p = protocol_from_tree(_tree())
+    base = arm_spec(p.model, p.model.initial_posture.radians())
+    specs = [base.with_overrides(muscles={"BRA": {"max_isometric_force": f}},
+                                 bodies={"r_ulna_radius_hand": {"mass": mass}})
+             for f, mass in ((700.0, 1.3), (987.26, 1.534315), (1200.0, 1.8))]
+    arms = [compile_arm(s) for s in specs]
+    batch = BatchEngine(arms, Thelen2003Muscle([list(muscle_model("thelen", s)) for s in specs]))
+    u = np.zeros((301, 6))
+    u[:, 5] = 0.4
+    u[:, 1] = 0.1
+    batch.reset({"r_elbow_flex": 1.2}, None, u[0])
+    out = batch.run(u)
+    for b, s in enumerate(specs):
+        single = Engine(compile_arm(s), muscle_model("thelen", s))
+        single.reset({"r_elbow_flex": 1.2}, None, u[0])
+        np.testing.assert_array_equal(out[b], single.run(u))
+    # the perturbations matter: the strongest BRA flexes the elbow most
+    assert out[2, -1, 1] > out[1, -1, 1] > out[0, -1, 1]
