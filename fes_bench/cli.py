@@ -52,18 +52,24 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     proto = load_protocol(args.protocol, args.set, args.variant)
     folder = run_folder(proto, args.out)
+    sink = None
+    rerun_mode = args.rerun or ("save" if proto.outputs.rerun else "off")
+    if rerun_mode.strip().lower() != "off":
+        from .sinks.rerun import make_sink
+
+        try:
+            sink = make_sink(rerun_mode, folder)  # streams during the run (live modes: to the viewer)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
     show = sys.stderr.isatty() and not args.quiet and proto.simulation.duration > 2.0
     update, close = _progress_bar(show, proto.name)
     try:
-        result = run_protocol(proto, progress=update)
+        result = run_protocol(proto, progress=update, observer=sink)
     finally:
         close()
+        if sink is not None:
+            sink.close()
     write_run(result, folder)
-    rerun_mode = args.rerun or ("save" if proto.outputs.rerun else "off")
-    if rerun_mode != "off":
-        from .sinks.rerun import log_run_to_rerun
-
-        log_run_to_rerun(result, rerun_mode, folder)
     if not args.quiet:
         _print_summary(result, folder)
     return EXIT_OK
