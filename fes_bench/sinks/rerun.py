@@ -445,6 +445,7 @@ class RerunSink(RunObserver):
         self.flush_interval = flush_interval
         self.rec: rr.RecordingStream | None = None
         self.closed = False
+        self.last_send = -math.inf
 
     # -- RunObserver -------------------------------------------------------------------------
     def start(self, protocol: Protocol, arm: Any, record: Any) -> None:
