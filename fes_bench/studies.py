@@ -153,8 +153,6 @@ class StudyFile:
         controllers: controller names, or ``{name, params, label, ...}`` blocks merged into
             the base protocol's ``controller`` (default: the base's controller alone).
         summary: what the summary ranks and reports.
-        batch: ``auto`` steps open-loop runs of one model structure together in the engine's
-            batch mode (``BatchEngine``); ``off`` runs every protocol on its own.
     """
 
     base: str
@@ -165,7 +163,6 @@ class StudyFile:
     overrides: Mapping[str, Any] = field(default_factory=_empty)
     controllers: tuple[str | Mapping[str, Any], ...] = ()
     summary: SummarySpec = SummarySpec()
-    batch: Literal["auto", "off"] = "auto"
 
     def validate(self) -> list[tuple[str, str]]:
         return [] if self.perturb else [("perturb", "needs at least one parameter")]
@@ -199,7 +196,6 @@ class Study:
     summary: SummarySpec
     unit: np.ndarray
     seeds: tuple[int, ...]
-    batch: str = "auto"
     base_protocol: Any = None
 
     @property
@@ -225,8 +221,7 @@ class Study:
                 tree.setdefault("simulation", {})["seed"] = self.seeds[i]
                 out.append(RunTask(run_id=run_id(i, c.label), sample=i, controller=c.label, controller_name=c.name,
                                    seed=self.seeds[i], study_seed=self.sampling.seed, params=values, tree=tree,
-                                   base_dir=base_dir, source=str(self.base_path),
-                                   batch=self.batch == "auto"))
+                                   base_dir=base_dir, source=str(self.base_path)))
         return out
 
     def fingerprint(self, tasks: list[RunTask] | None = None) -> str:
@@ -377,7 +372,6 @@ def load_study(path: str | Path, sets: list[str] | None = None) -> Study:
         summary=spec.summary,
         unit=unit,
         seeds=protocol_seeds(s.seed, unit.shape[0]),
-        batch=spec.batch,
         base_protocol=base_protocol,
     )
 

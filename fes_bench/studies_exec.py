@@ -52,7 +52,6 @@ class RunTask:
         tree: the protocol as plain data.
         base_dir: folder that relative file paths in the protocol are resolved against.
         source: the base protocol file (for messages).
-        batch: may be stepped with other open-loop runs of the same structure.
     """
 
     run_id: str
@@ -65,7 +64,6 @@ class RunTask:
     tree: Mapping[str, Any]
     base_dir: str
     source: str
-    batch: bool = True
 
 
 def flatten_metrics(metrics: Mapping[str, Any], prefix: str = "metric.") -> dict[str, Any]:
@@ -136,15 +134,8 @@ def run_task(task: RunTask) -> dict[str, Any]:
 
 
 def run_tasks(tasks: Sequence[RunTask]) -> list[dict[str, Any]]:
-    """Rows of several tasks: open-loop runs sharing a model structure go through the batch
-    engine together (``fes_bench.studies_batch``), the others one by one."""
-    from .studies_batch import run_batchable
-
-    rows, rest = run_batchable([t for t in tasks if t.batch])
-    rest = list(rest) + [t for t in tasks if not t.batch]
-    order = {t.run_id: i for i, t in enumerate(tasks)}
-    rows += [run_task(t) for t in rest]
-    return sorted(rows, key=lambda r: order[r["run_id"]])
+    """Rows of several tasks, in order (one message to a worker may carry several)."""
+    return [run_task(t) for t in tasks]
 
 
 # ----------------------------------------------------------------------------- executors
@@ -187,49 +178,33 @@ class Executor:
 
 
 def batches(tasks: Sequence[RunTask], size: int) -> list[list[RunTask]]:
-    """Tasks grouped for ``run_tasks``: batchable tasks of one structure together, in order.
-
-    Non-batchable tasks go alone. ``size`` bounds a group.
-    """
-    from .studies_batch import structure_key
-
-    groups: dict[Any, list[RunTask]] = collections.OrderedDict()
-    out: list[list[RunTask]] = []
-    for t in tasks:
-        key = structure_key(t) if t.batch else None
-        if key is None:
-            out.append([t])
-            continue
-        g = groups.setdefault(key, [])
-        g.append(t)
-        if len(g) == size:
-            out.append(groups.pop(key))
-    out += list(groups.values())
-    return out
+    """Tasks in groups of at most ``size``, in order (one group per message to a worker)."""
+    return [list(tasks[i:i + size]) for i in range(0, len(tasks), size)]
 
 
 class SerialExecutor(Executor):
     """Every run in this process, one after the other."""
 
-    def __init__(self, batch_size: int = 16):
-        self.batch_size = batch_size
-
     def run(self, tasks, should_stop=None):
-        for group in batches(tasks, self.batch_size):
+        for t in tasks:
             if should_stop is not None and should_stop():
                 return
-            yield run_tasks(group)
+            yield [run_task(t)]
 
 
 @dataclass
 class _Worker:
     process: Any
     conn: Any
-    queue: collections.deque = field(default_factory=collections.deque)
+    queue: collections.deque = field(default_factory=collections.deque)  # groups sent, oldest running
+    ready: bool = False  # imports done: a death from now on is blamed on the running group
+
+
+_READY = "ready"
 
 
 def _worker_main(conn: Any) -> None:
-    """A spawned worker: receive task groups, send back rows, until told to stop."""
+    """A spawned worker: receive task groups, send back their rows, until told to stop."""
     import signal
     import warnings
 
@@ -239,45 +214,52 @@ def _worker_main(conn: Any) -> None:
     warnings.filterwarnings("ignore", category=UserWarning, module="glfw")
     import fes_bench.runner  # noqa: F401  (import the simulation stack before the first task)
 
-    while True:
-        try:
+    try:
+        conn.send(_READY)
+        while True:
             group = conn.recv()
-        except (EOFError, OSError):
-            return
-        if group is None:
-            return
-        try:
-            rows = run_tasks(group)
-        except BaseException as exc:  # noqa: BLE001 - report, never die silently
-            rows = [failed_row(t, f"worker error: {type(exc).__name__}: {exc}") for t in group]
-        try:
+            if group is None:
+                return
+            try:
+                rows = run_tasks(group)
+            except Exception as exc:  # noqa: BLE001 - report, never die silently
+                rows = [failed_row(t, f"worker error: {type(exc).__name__}: {exc}") for t in group]
             conn.send(rows)
-        except (EOFError, OSError, BrokenPipeError):
-            return
+    except (EOFError, OSError):  # the parent is gone
+        return
+
+
+class WorkerStartError(RuntimeError):
+    """Study worker processes keep dying before they are ready."""
 
 
 class LocalExecutor(Executor):
-    """A pool of ``spawn``-ed processes on this machine, one run (or batch) at a time each.
+    """A pool of ``spawn``-ed processes on this machine, one run (or group of runs) at a time each.
 
     Each worker holds at most ``depth`` task groups (one running, the next queued), so a
-    crash or an interrupt loses at most ``workers * depth`` groups, never a recorded row.
-    Workers start at construction, so their imports overlap with the parent's work.
+    crash or an interrupt loses at most ``workers * depth`` groups, never a recorded row. A
+    worker that dies is replaced; the group it was running is retried once, then recorded as
+    failed. Workers start at construction, so their imports overlap with the parent's work.
     """
 
-    def __init__(self, workers: int | None = None, depth: int = 2, batch_size: int = 8):
+    #: Consecutive deaths before ``ready`` after which the pool gives up.
+    MAX_START_FAILURES = 3
+
+    def __init__(self, workers: int | None = None, depth: int = 2, group_size: int = 1):
         import multiprocessing
 
         self.n = max(1, workers or os.cpu_count() or 1)
         self.depth = depth
-        self.batch_size = batch_size
+        self.group_size = group_size
         self._ctx = multiprocessing.get_context("spawn")
+        self._start_failures = 0
         self._workers: list[_Worker] = [self._start() for _ in range(self.n)]
 
     def _start(self) -> _Worker:
         parent, child = self._ctx.Pipe()
-        env = {"NUMBA_NUM_THREADS": "1"}
+        env = {"NUMBA_NUM_THREADS": "1"}  # one run per process: no numba thread pools competing
         saved = {k: os.environ.get(k) for k in env}
-        os.environ.update(env)  # spawn copies the environment at start
+        os.environ.update(env)  # a spawned child inherits the environment at start
         try:
             proc = self._ctx.Process(target=_worker_main, args=(child,), daemon=True, name="fes-bench-study-worker")
             proc.start()
@@ -293,14 +275,17 @@ class LocalExecutor(Executor):
     def run(self, tasks, should_stop=None):
         from multiprocessing.connection import wait
 
-        groups = collections.deque(batches(tasks, self.batch_size))
+        groups = collections.deque(batches(tasks, self.group_size))
         attempts: collections.Counter = collections.Counter()
 
         def feed(w: _Worker) -> None:
             while groups and len(w.queue) < self.depth:
                 g = groups.popleft()
                 w.queue.append(g)
-                w.conn.send(g)
+                try:
+                    w.conn.send(g)
+                except OSError:  # the worker died: its sentinel reports it
+                    return
 
         for w in self._workers:
             feed(w)
@@ -308,62 +293,74 @@ class LocalExecutor(Executor):
             if should_stop is not None and should_stop():
                 return
             busy = [w for w in self._workers if w.queue]
-            ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=0.25)
-            if not ready:
+            if not wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=0.25):
                 continue
             rows: list[dict[str, Any]] = []
             for i, w in enumerate(list(self._workers)):
                 if not w.queue:
                     continue
-                got_any = False
                 try:
                     while w.queue and w.conn.poll():
-                        rows += w.conn.recv()
+                        msg = w.conn.recv()
+                        if msg == _READY:
+                            w.ready = True
+                            self._start_failures = 0
+                            continue
+                        rows += msg
                         w.queue.popleft()
-                        got_any = True
                 except (EOFError, OSError):
                     pass
-                if not w.process.is_alive() and w.queue:
-                    rows += self._lost(w, i, groups, attempts)
+                if w.queue and not w.process.is_alive():
+                    w.process.join()
+                    rows += self._replace(i, groups, attempts)
                     continue
-                if got_any:
-                    feed(w)
+                feed(w)
             if rows:
                 yield rows
 
-    def _lost(self, w: _Worker, i: int, groups: collections.deque, attempts: collections.Counter
-              ) -> list[dict[str, Any]]:
-        """A worker died with groups in flight: retry them once on a fresh worker."""
+    def _replace(self, i: int, groups: collections.deque, attempts: collections.Counter) -> list[dict[str, Any]]:
+        """Worker ``i`` died with groups in flight: requeue them (the running one once) on a new worker."""
+        w = self._workers[i]
         code = w.process.exitcode
-        rows = []
-        running, queued = w.queue[0], list(w.queue)[1:]
-        key = tuple(t.run_id for t in running)
-        attempts[key] += 1
-        if attempts[key] >= 2:
-            rows = [failed_row(t, f"worker process died twice running this run (exit code {code})") for t in running]
+        rows: list[dict[str, Any]] = []
+        inflight = list(w.queue)
+        if w.ready:
+            running = inflight.pop(0)
+            key = tuple(t.run_id for t in running)
+            attempts[key] += 1
+            if attempts[key] >= 2:
+                rows = [failed_row(t, f"worker process died twice running this run (exit code {code})")
+                        for t in running]
+            else:
+                inflight.insert(0, running)
         else:
-            groups.appendleft(running)
-        for g in reversed(queued):
-            groups.appendleft(g)
+            self._start_failures += 1
+            if self._start_failures >= self.MAX_START_FAILURES:
+                raise WorkerStartError(f"study worker processes exit before they are ready (exit code {code}); "
+                                       "--executor serial runs in this process and shows the error")
+        groups.extendleft(reversed(inflight))
         w.conn.close()
         self._workers[i] = self._start()
         return rows
 
     def close(self) -> None:
+        """Stop the workers: idle ones are asked to exit, busy ones (an interrupt) terminated."""
         for w in self._workers:
-            if w.process.is_alive() and not w.queue:
+            if not w.queue:
                 try:
                     w.conn.send(None)
-                except (OSError, BrokenPipeError):
+                except OSError:
                     pass
-        deadline = time.monotonic() + 2.0
+        deadline = time.monotonic() + 0.5
         for w in self._workers:
-            if w.queue:  # interrupted with runs in flight: they are lost by design
+            if not w.queue:
+                w.process.join(max(0.0, deadline - time.monotonic()))
+            if w.process.is_alive():  # runs in flight (lost by design) or a slow interpreter exit
                 w.process.terminate()
-            w.process.join(max(0.0, deadline - time.monotonic()))
+                w.process.join(2.0)
             if w.process.is_alive():
                 w.process.kill()
-                w.process.join(1.0)
+                w.process.join()
             w.conn.close()
         self._workers = []
 
@@ -371,12 +368,12 @@ class LocalExecutor(Executor):
 class DaskExecutor(Executor):
     """Tasks on a ``dask.distributed`` cluster: a new ``LocalCluster`` or an existing scheduler."""
 
-    def __init__(self, address: str | None = None, workers: int | None = None, batch_size: int = 8):
+    def __init__(self, address: str | None = None, workers: int | None = None, group_size: int = 1):
         import logging
 
         from distributed import Client, LocalCluster
 
-        self.batch_size = batch_size
+        self.group_size = group_size
         self.cluster = None
         if address is None:
             self.cluster = LocalCluster(n_workers=max(1, workers or os.cpu_count() or 1), threads_per_worker=1,
@@ -392,7 +389,7 @@ class DaskExecutor(Executor):
         from distributed import wait
 
         token = uuid.uuid4().hex[:8]
-        groups = batches(tasks, self.batch_size)
+        groups = batches(tasks, self.group_size)
         futures = {self.client.submit(run_tasks, g, key=f"fes-bench-study-{g[0].run_id}-{token}", pure=False): g
                    for g in groups}
         pending = set(futures)
