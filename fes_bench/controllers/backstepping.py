@@ -39,10 +39,11 @@ Readings of the text (equation numbers of the dissertation):
 * ``sgn`` is replaced by a saturation with boundary layers ``eps_l``, ``eps_a`` (as the
   text does for the ASMC, Remark 2.2.1); the time derivatives of ``F_d`` and ``a_d`` that
   the text assumes available are backward differences over the sample.
-* ``(2.37) can be approximated by a quadratic`` holds within one branch of the piecewise
-  force-velocity curve only; ``a_d`` is found by a bracketed root search instead, exact to
-  rounding. Where the fiber velocity cannot reach ``v*`` for any ``a`` in
-  ``[minimum_activation, 1]``, ``a_d`` saturates at the nearer end (flagged).
+* "(2.37) can be approximated by a quadratic equation in a_d": with OpenSim's piecewise
+  force-velocity inverse it is exactly quadratic on each branch; ``a_d`` is the closed-form
+  root on the branch the target velocity selects (``activation_for_fiber_velocity``).
+  Where the fiber velocity cannot reach ``v*`` for any ``a`` in ``[minimum_activation, 1]``,
+  ``a_d`` saturates at the nearer end (flagged).
 """
 
 from __future__ import annotations
@@ -67,6 +68,8 @@ from muscles.properties import (
 from muscles.thelen2003 import (
     T_AF,
     T_E_TOE,
+    T_FLEN,
+    T_FV_EXTRAP,
     T_HEIGHT,
     T_K_LIN,
     T_MIN_FIBER_LENGTH,
@@ -158,21 +161,52 @@ def _velocity_at(p: np.ndarray, a: float, fal: float, fm: float) -> float:
 
 
 @kernel
+def _quadratic_root(qa: float, qb: float, qc: float, lo: float, hi: float) -> float:
+    """The root of ``qa x^2 + qb x + qc`` in [lo, hi] (the larger if both), NaN if none."""
+    tol = 1e-12
+    if qa == 0.0:
+        if qb == 0.0:
+            return np.nan
+        r = -qc / qb
+        return r if lo - tol <= r <= hi + tol else np.nan
+    disc = qb * qb - 4.0 * qa * qc
+    if disc < 0.0:
+        return np.nan
+    sq = math.sqrt(disc)
+    qq = -0.5 * (qb + sq) if qb >= 0.0 else -0.5 * (qb - sq)  # cancellation-free pair
+    r1 = qq / qa
+    r2 = qc / qq if qq != 0.0 else r1
+    best = np.nan
+    for r in (r1, r2):
+        if lo - tol <= r <= hi + tol and not r <= best:
+            best = r
+    return best
+
+
+@kernel
 def activation_for_fiber_velocity(p: np.ndarray, lf: float, lmt: float, velocity: float) -> tuple[float, int]:
     """Psi_1^{-1} of eq. 2.37: the activation a_d with fiber velocity ``velocity`` (m/s).
 
-    At fixed fiber and MTU lengths the Thelen fiber velocity falls monotonically with
-    activation while the contractile force ``f_se/cos - f_pe`` is positive. With a slack
-    tendon (negative force) OpenSim's linear extrapolation makes it rise up to
-    ``a* = sqrt(-(1 + 1/Af) fm / (3 f_al))`` and fall after; the search then uses the
-    monotone part ``[a*, 1]``. Returns ``(a_d, flag)``; out-of-reach velocities saturate
-    ``a_d`` at the nearer end. Bracketed Newton-bisection, |v(a_d) - v*| at rounding level.
+    At fixed fiber and MTU lengths the contractile force ``fm = f_se/cos - f_pe`` is fixed
+    and OpenSim's fiber velocity ``c(a) (fm - a f_al) / b(a)`` (``c = 0.25 + 0.75 a``) is,
+    on each branch of its piecewise force-velocity inverse (concentric, eccentric, and the
+    two linear extrapolations), such that ``b(a) v`` or ``a v`` is quadratic in a: the
+    text's "quadratic equation in a_d", exact branch by branch. The branch is picked from
+    the target velocity (v falls with a; v = 0 at ``a = fm/f_al``), the root solved in
+    closed form and checked; a bracketed Illinois search is the fallback. With a slack
+    tendon (fm < 0) v rises with a up to ``a* = sqrt(-(1 + 1/Af) fm / (3 f_al))`` and falls
+    after; only ``[a*, 1]`` is used. Returns ``(a_d, flag)``; velocities out of reach
+    saturate a_d at the nearer end of ``[minimum_activation, 1]`` (flagged).
     """
     amin = p[P_MINIMUM_ACTIVATION]
+    af = p[T_AF]
+    flen = p[T_FLEN]
+    thr = p[T_FV_EXTRAP]
+    vscale = p[P_MAX_CONTRACTION_VELOCITY] * p[P_OPTIMAL_FIBER_LENGTH]
     fal, fm = _force_balance(p, lf, lmt)
     lo = amin
     if fm < 0.0 and fal > 0.0:
-        a_star = math.sqrt(-(1.0 + 1.0 / p[T_AF]) * fm / (3.0 * fal))
+        a_star = math.sqrt(-(1.0 + 1.0 / af) * fm / (3.0 * fal))
         lo = min(max(a_star, amin), 1.0)
     hi = 1.0
     g_lo = _velocity_at(p, lo, fal, fm) - velocity
@@ -181,23 +215,45 @@ def activation_for_fiber_velocity(p: np.ndarray, lf: float, lmt: float, velocity
     g_hi = _velocity_at(p, hi, fal, fm) - velocity
     if g_hi >= 0.0:
         return hi, FLAG_ACTIVATION_HIGH if g_hi > 0.0 else FLAG_OK
-    # secant start, then Newton on a finite-difference slope, bisection when it leaves
-    a = lo + (hi - lo) * g_lo / (g_lo - g_hi)
-    vscale = p[P_MAX_CONTRACTION_VELOCITY] * p[P_OPTIMAL_FIBER_LENGTH]
-    for _ in range(100):
-        g = _velocity_at(p, a, fal, fm) - velocity
-        if g > 0.0:
-            lo = a
+    v = velocity / vscale  # normalised target, dlceN
+    if fm <= 0.0:
+        w = (1.0 + 1.0 / af) * fm / fal
+        a = _quadratic_root(0.75, 0.25 - 0.75 * w + v, -0.25 * w, lo, hi)
+    elif v <= 0.0:  # concentric: a >= fm / f_al
+        a = _quadratic_root(0.75 * fal, v * fal + 0.25 * fal - 0.75 * fm, v * fm / af - 0.25 * fm, lo, hi)
+    else:
+        k = (2.0 + 2.0 / af) / (flen - 1.0)
+        a2 = fm / (thr * flen * fal)  # below a2 the curve is extrapolated linearly
+        if a2 <= lo or v <= _velocity_at(p, a2, fal, fm) / vscale:  # eccentric
+            a = _quadratic_root(0.75 * fal, v * k * fal * flen + 0.25 * fal - 0.75 * fm, -(v * k + 0.25) * fm, lo, hi)
         else:
-            hi = a
-        if abs(g) <= 1e-14 * vscale or hi - lo <= 1e-15:
+            phi = thr * flen * fal
+            beta = k * fal * flen * (1.0 - thr)
+            mm = 1.0 / beta + k * (phi - fal) / (beta * beta)
+            z = (phi - fal) / beta - mm * phi
+            a = _quadratic_root(0.75 * z, 0.25 * z + 0.75 * mm * fm - v, 0.25 * mm * fm, lo, hi)
+    if math.isfinite(a):
+        a = min(max(a, lo), hi)
+        if abs(_velocity_at(p, a, fal, fm) - velocity) <= 1e-11 * vscale:
+            return a, FLAG_OK
+    # fallback: Illinois regula falsi on the bracket (one evaluation per step)
+    side = 0
+    a = lo
+    for _ in range(100):
+        a = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
+        g = _velocity_at(p, a, fal, fm) - velocity
+        if abs(g) <= 1e-13 * vscale or hi - lo <= 1e-15:
             break
-        da = 1e-7 if a + 1e-7 <= 1.0 else -1e-7
-        slope = (_velocity_at(p, a + da, fal, fm) - velocity - g) / da
-        a_new = a - g / slope if slope < 0.0 else 0.5 * (lo + hi)
-        if not lo < a_new < hi:
-            a_new = 0.5 * (lo + hi)
-        a = a_new
+        if g > 0.0:
+            lo, g_lo = a, g
+            if side == 1:
+                g_hi *= 0.5
+            side = 1
+        else:
+            hi, g_hi = a, g
+            if side == -1:
+                g_lo *= 0.5
+            side = -1
     return a, FLAG_OK
 
 
@@ -214,6 +270,26 @@ def velocity_activation_slope(p: np.ndarray, lf: float, lmt: float, a: float, a_
     lo = max(adc - h, amin)
     hi = min(adc + h, 1.0)
     return (_velocity_at(p, hi, fal, fm) - _velocity_at(p, lo, fal, fm)) / (hi - lo)
+
+
+@kernel
+def isometric_force_range(params: np.ndarray, lf: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """Tendon forces (N) in isometric balance at the current fiber lengths, a = a_min and 1.
+
+    ``F = F0 (a f_al + f_pe) cos(alpha)`` at zero fiber velocity: the force range a muscle
+    can hold at its present length, used as state-dependent GRG bounds (a passively
+    stretched muscle cannot go below its passive force, nor above ``f_al + f_pe``).
+    """
+    for i in range(lf.shape[0]):
+        p = params[i]
+        lopt = p[P_OPTIMAL_FIBER_LENGTH]
+        lce = max(lf[i], p[T_MIN_FIBER_LENGTH])
+        cosphi = math.cos(_pennation(p, lce))
+        fal = active_force_length(p, lce / lopt)
+        fpe = passive_force_length(p, lce / lopt)
+        f0 = p[P_MAX_ISOMETRIC_FORCE] * cosphi
+        lo[i] = f0 * (p[P_MINIMUM_ACTIVATION] * fal + fpe)
+        hi[i] = f0 * (fal + fpe)
 
 
 # --------------------------------------------------------------------------- the laws
@@ -303,7 +379,9 @@ class BacksteppingLaw:
         fiber_length_boundary: eps_l (m), per muscle.
         activation_gain: k_u (1/s), per muscle.
         activation_boundary: eps_a (dimensionless), per muscle.
-        cross_coupling: scale of the Lyapunov cross terms (1 = the design, 0 = off).
+        cross_coupling: scale of the Lyapunov cross terms (1 = the design, 0 = off, the
+            default: on the test arm the cross terms, a high-gain feedback of s through
+            the muscles, drive the excitations bang-bang).
     """
 
     muscles: Thelen2003Muscle
@@ -311,13 +389,13 @@ class BacksteppingLaw:
     fiber_length_boundary: np.ndarray
     activation_gain: np.ndarray
     activation_boundary: np.ndarray
-    cross_coupling: float = 1.0
+    cross_coupling: float = 0.0
 
     @classmethod
     def create(
         cls, properties: Sequence[Thelen2003Properties], fiber_length_gain: ArrayLike = 0.05,
         fiber_length_boundary: ArrayLike = 5e-4, activation_gain: ArrayLike = 20.0,
-        activation_boundary: ArrayLike = 0.1, cross_coupling: float = 1.0,
+        activation_boundary: ArrayLike = 0.1, cross_coupling: float = 0.0,
     ) -> "BacksteppingLaw":
         muscles = Thelen2003Muscle(list(properties))
         n = muscles.n_muscles

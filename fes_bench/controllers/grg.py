@@ -13,7 +13,10 @@ the basic forces preferably strictly inside their bounds; eliminate the basics t
 non-basic force at a bound the gradient pushes it against; the exact minimising step on the
 quadratic, capped by the largest feasible step (eqs. 2.23-2.24). It stops when
 ``||Gamma_N|| = 0`` (the KKT conditions, to a tolerance), when ``||F_{k+1} - F_k|| < eps_F``,
-or when no nonsingular B exists (rank-deficient moment arms).
+or when no nonsingular B exists (rank-deficient moment arms). The step rule counts only
+steps that no bound cut short: a short step ending on a newly active bound changes the
+face and says nothing about convergence (taken literally, the rule stops warm-started
+solves on such steps, 3-10 % above the optimum in closed loop).
 
 Choices the text leaves open, made here:
 
@@ -52,6 +55,7 @@ STATUS_STEP_TOLERANCE = 1
 STATUS_MAX_ITERATIONS = 2
 STATUS_NO_BASIS = 3
 STATUS_INFEASIBLE = 4
+_STATUS_BAD_INPUT = -1
 STATUS_NAMES = ("optimal", "step_tolerance", "max_iterations", "no_basis", "infeasible")
 
 DIRECTIONS = {"steepest": 0, "newton": 1}
@@ -65,6 +69,63 @@ _MAX_PHASE1_PIVOTS = 200
 
 
 # --------------------------------------------------------------------------- kernels
+# Small dense algebra as plain loops: numba's BLAS/LAPACK wrappers cost a microsecond or
+# more per call on these 2 x 2 to 6 x 6 systems, more than the arithmetic.
+@kernel
+def solve_small(mat: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """x with ``mat x = rhs`` (Gaussian elimination, partial pivoting); NaN if singular."""
+    k = rhs.shape[0]
+    m = mat.copy()
+    x = rhs.copy()
+    for c in range(k):
+        p = c
+        best = abs(m[c, c])
+        for r in range(c + 1, k):
+            if abs(m[r, c]) > best:
+                best = abs(m[r, c])
+                p = r
+        if best == 0.0:
+            x[:] = np.nan
+            return x
+        if p != c:
+            for j in range(k):
+                m[c, j], m[p, j] = m[p, j], m[c, j]
+            x[c], x[p] = x[p], x[c]
+        for r in range(c + 1, k):
+            f = m[r, c] / m[c, c]
+            for j in range(c, k):
+                m[r, j] -= f * m[c, j]
+            x[r] -= f * x[c]
+    for c in range(k - 1, -1, -1):
+        acc = x[c]
+        for j in range(c + 1, k):
+            acc -= m[c, j] * x[j]
+        x[c] = acc / m[c, c]
+    return x
+
+
+@kernel
+def _matvec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    out = np.zeros(a.shape[0])
+    for i in range(a.shape[0]):
+        acc = 0.0
+        for j in range(a.shape[1]):
+            acc += a[i, j] * x[j]
+        out[i] = acc
+    return out
+
+
+@kernel
+def _quadratic_cost(w1: np.ndarray, w2: np.ndarray, x: np.ndarray, f_prev: np.ndarray) -> float:
+    """f(F) = 1/2 F' W1 F + 1/2 (F - F_prev)' W2 (F - F_prev)."""
+    n = x.shape[0]
+    c = 0.0
+    for i in range(n):
+        for j in range(n):
+            c += x[i] * w1[i, j] * x[j] + (x[i] - f_prev[i]) * w2[i, j] * (x[j] - f_prev[j])
+    return 0.5 * c
+
+
 @kernel
 def _interiority(x: float, lo: float, hi: float) -> float:
     """Distance to the nearer bound over the range (0 at a bound, 0.5 in the middle)."""
@@ -127,7 +188,11 @@ def _basis_matrices(a: np.ndarray, basis: np.ndarray, is_basic: np.ndarray) -> t
     for k in range(m):
         for r in range(m):
             bmat[r, k] = a[r, basis[k]]
-    t = np.linalg.solve(bmat, a)
+    t = np.empty((m, n))
+    for j in range(n):
+        col = solve_small(bmat, a[:, j].copy())
+        for k in range(m):
+            t[k, j] = col[k]
     for j in range(n):
         is_basic[j] = False
     for k in range(m):
@@ -151,7 +216,7 @@ def _complete_basics(
         if not basic:
             for r in range(m):
                 rhs[r] -= a[r, j] * x[j]
-    xb = np.linalg.solve(bmat, rhs)
+    xb = solve_small(bmat, rhs)
     ok = True
     for k in range(m):
         j = basis[k]
@@ -173,7 +238,7 @@ def _phase1(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.
     """
     m, n = a.shape
     nv = n + m
-    r = b - a @ x
+    r = b - _matvec(a, x)
     sigma = np.empty(m)
     for k in range(m):
         sigma[k] = 1.0 if r[k] >= 0.0 else -1.0
@@ -193,7 +258,7 @@ def _phase1(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.
         for k in range(m):
             if basis[k] >= n:
                 cb[k] = 1.0
-        pi = np.linalg.solve(bmat.T, cb)
+        pi = solve_small(bmat.T.copy(), cb)
         enter = -1
         direction = 0.0
         for j in range(nv):
@@ -232,7 +297,7 @@ def _phase1(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.
         else:
             col[enter - n] = sigma[enter - n]
             own = np.inf
-        w = np.linalg.solve(bmat, col)
+        w = solve_small(bmat, col)
         t = own
         leave = -1
         leave_to_upper = False
@@ -272,7 +337,7 @@ def _phase1(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.
     resid = 0.0
     for j in range(n):
         x[j] = min(max(val[j], lo[j]), hi[j])
-    rr2 = b - a @ x
+    rr2 = b - _matvec(a, x)
     for k in range(m):
         resid += abs(rr2[k])
     return resid
@@ -306,11 +371,24 @@ def _newton_direction(
             z[j, c] = 1.0
             for k in range(m):
                 z[basis[k], c] = -t[k, j]
-        hr = z.T @ h @ z
+        hz = np.zeros((n, nf))
+        for r in range(n):
+            for c in range(nf):
+                acc = 0.0
+                for q in range(n):
+                    acc += h[r, q] * z[q, c]
+                hz[r, c] = acc
+        hr = np.zeros((nf, nf))
+        for r in range(nf):
+            for c in range(nf):
+                acc = 0.0
+                for q in range(n):
+                    acc += z[q, r] * hz[q, c]
+                hr[r, c] = acc
         g = np.empty(nf)
         for c in range(nf):
-            g[c] = gamma[idx[c]]
-        d = -np.linalg.solve(hr, g)
+            g[c] = -gamma[idx[c]]
+        d = solve_small(hr, g)
         changed = False
         for c in range(nf):
             j = idx[c]
@@ -327,9 +405,20 @@ def _newton_direction(
 def grg_kernel(
     a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, w1: np.ndarray, w2: np.ndarray,
     f_prev: np.ndarray, f_start: np.ndarray, force_tolerance: float, max_iterations: int, direction: int,
-) -> tuple[int, np.ndarray, int, np.ndarray]:
-    """GRG on one problem: (status code, forces, iterations, achieved moments A F)."""
+) -> tuple[int, np.ndarray, int, np.ndarray, float]:
+    """GRG on one problem: (status code, forces, iterations, achieved moments A F, cost)."""
     m, n = a.shape
+    finite = 0.0
+    for k in range(m):
+        finite += b[k]
+        for j in range(n):
+            finite += a[k, j]
+    for j in range(n):
+        finite += f_start[j] + f_prev[j] + lo[j] + hi[j]
+        if lo[j] > hi[j]:
+            finite = np.nan
+    if not math.isfinite(finite):
+        return _STATUS_BAD_INPUT, f_start.copy(), 0, b.copy(), np.nan
     h = w1 + w2
     fscale = 1.0
     for j in range(n):
@@ -351,7 +440,7 @@ def grg_kernel(
     basis = np.empty(m, dtype=np.int64)
     is_basic = np.zeros(n, dtype=np.bool_)
     if not _select_basis(a, x, lo, hi, basis):
-        return STATUS_NO_BASIS, x, 0, a @ x
+        return STATUS_NO_BASIS, x, 0, _matvec(a, x), _quadratic_cost(w1, w2, x, f_prev)
     bmat, t = _basis_matrices(a, basis, is_basic)
     infeasible = False
     target = b.copy()
@@ -361,9 +450,9 @@ def grg_kernel(
         resid = _phase1(a, target, lo, hi, x, btol)
         if resid > _FEASIBILITY_RTOL * max(mscale, 1e-300):
             infeasible = True
-            target = a @ x
+            target = _matvec(a, x)
         if not _select_basis(a, x, lo, hi, basis):
-            return STATUS_NO_BASIS, x, 0, a @ x
+            return STATUS_NO_BASIS, x, 0, _matvec(a, x), _quadratic_cost(w1, w2, x, f_prev)
         bmat, t = _basis_matrices(a, basis, is_basic)
         _complete_basics(a, target, x, basis, bmat, lo, hi, btol)
 
@@ -372,8 +461,14 @@ def grg_kernel(
     free = np.empty(n, dtype=np.bool_)
     gam_n = np.zeros(n)
     step_dir = np.zeros(n)
+    grad = np.empty(n)
+    stalled = 0
     while it < max_iterations:
-        grad = w1 @ x + w2 @ (x - f_prev)
+        for j in range(n):
+            acc = 0.0
+            for q in range(n):
+                acc += w1[j, q] * x[q] + w2[j, q] * (x[q] - f_prev[q])
+            grad[j] = acc
         gb = np.empty(m)
         for k in range(m):
             gb[k] = grad[basis[k]]
@@ -409,11 +504,16 @@ def grg_kernel(
                 if not is_basic[j]:
                     s += t[k, j] * step_dir[j]
             step_dir[basis[k]] = -s
-        slope = grad @ step_dir
+        slope = 0.0
+        for j in range(n):
+            slope += grad[j] * step_dir[j]
         if slope >= 0.0:
             status = STATUS_OPTIMAL  # no descent left at rounding level
             break
-        curv = step_dir @ (h @ step_dir)
+        curv = 0.0
+        for j in range(n):
+            for q in range(n):
+                curv += step_dir[j] * h[j, q] * step_dir[q]
         alpha = -slope / curv if curv > 0.0 else np.inf
         # largest feasible step (eq. 2.24) and the force that limits it
         block = -1
@@ -439,7 +539,6 @@ def grg_kernel(
         step = math.sqrt(step)
         if block >= 0:
             x[block] = hi[block] if step_dir[block] > 0.0 else lo[block]
-        pivoted = False
         if block >= 0 and is_basic[block]:
             # the basic force at its bound leaves; the best usable non-basic enters
             k_out = 0
@@ -466,15 +565,20 @@ def grg_kernel(
             basis[k_out] = enter
             bmat, t = _basis_matrices(a, basis, is_basic)
             _complete_basics(a, target, x, basis, bmat, lo, hi, btol)
-            pivoted = True
         it += 1
-        # ||F_{k+1} - F_k|| < eps_F; a degenerate pivot (zero step) is not convergence.
-        if step < force_tolerance and not (pivoted and step == 0.0):
+        # Degenerate pivots (zero steps) at a vertex: give up after n in a row.
+        stalled = stalled + 1 if step <= btol[0] else 0
+        if stalled > n:
+            status = STATUS_OPTIMAL if gnorm <= 1e3 * gtol else STATUS_MAX_ITERATIONS
+            break
+        # ||F_{k+1} - F_k|| < eps_F, for a step no bound cut short: a short step that
+        # activates a bound (or pivots) changes the face, not a sign of convergence.
+        if step < force_tolerance and block < 0:
             status = STATUS_STEP_TOLERANCE
             break
     if infeasible:
         status = STATUS_INFEASIBLE
-    return status, x, it, a @ x
+    return status, x, it, _matvec(a, x), _quadratic_cost(w1, w2, x, f_prev)
 
 
 # --------------------------------------------------------------------------- Python API
@@ -575,32 +679,35 @@ class ForceDistribution:
 
     def cost(self, forces: np.ndarray, f_prev: np.ndarray) -> float:
         """f(F) of section 2.3."""
-        d = forces - f_prev
-        return 0.5 * float(forces @ self.w1 @ forces) + 0.5 * float(d @ self.w2 @ d)
+        return float(_quadratic_cost(self.w1, self.w2, np.asarray(forces, dtype=float), np.asarray(f_prev, dtype=float)))
 
     def solve(
         self, a: ArrayLike, moments: ArrayLike, f_prev: ArrayLike | None = None, f_start: ArrayLike | None = None,
+        f_min: ArrayLike | None = None, f_max: ArrayLike | None = None,
     ) -> GrgResult:
         """Distribute ``moments`` (m,) N m over the muscles with moment-arm matrix ``a`` (m, n).
 
         ``f_prev`` is F(t - dt) of the cost (zeros if None); ``f_start`` the warm start
-        (``f_prev`` if None).
+        (``f_prev`` if None); ``f_min``/``f_max`` replace the bounds for this solve
+        (state-dependent bounds).
         """
-        a = np.ascontiguousarray(np.asarray(a, dtype=float))
-        b = np.ascontiguousarray(np.asarray(moments, dtype=float).ravel())
-        n = self.n_muscles
-        if a.ndim != 2 or a.shape[1] != n or a.shape[0] != b.size:
-            raise ValueError(f"GRG: moment-arm matrix has shape {a.shape}; expected ({b.size}, {n}) (joints x muscles)")
-        if b.size > n:
-            raise ValueError(f"GRG: {b.size} joint moments but only {n} muscles")
-        prev = np.zeros(n) if f_prev is None else np.ascontiguousarray(np.asarray(f_prev, dtype=float).ravel())
-        start = prev if f_start is None else np.ascontiguousarray(np.asarray(f_start, dtype=float).ravel())
-        if prev.shape != (n,) or start.shape != (n,):
-            raise ValueError(f"GRG: 'f_prev' and 'f_start' need {n} entries (one per muscle)")
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b)) and np.all(np.isfinite(start))):
-            raise ValueError("GRG: moment arms, moments and warm start must be finite")
-        code, forces, iterations, achieved = grg_kernel(
-            a, b, self.f_min, self.f_max, self.w1, self.w2, prev, start,
+        n = self.f_min.shape[0]
+        a = np.ascontiguousarray(a, dtype=float)
+        b = np.ascontiguousarray(moments, dtype=float)
+        if a.ndim != 2 or a.shape[1] != n or b.shape != (a.shape[0],) or a.shape[0] > n:
+            raise ValueError(
+                f"GRG: moment-arm matrix {a.shape} and moments {b.shape} do not fit; expected (m, {n}) and (m,), m <= {n}"
+            )
+        prev = np.zeros(n) if f_prev is None else np.ascontiguousarray(f_prev, dtype=float)
+        start = prev if f_start is None else np.ascontiguousarray(f_start, dtype=float)
+        lo = self.f_min if f_min is None else np.ascontiguousarray(f_min, dtype=float)
+        hi = self.f_max if f_max is None else np.ascontiguousarray(f_max, dtype=float)
+        if prev.shape != (n,) or start.shape != (n,) or lo.shape != (n,) or hi.shape != (n,):
+            raise ValueError(f"GRG: 'f_prev', 'f_start', 'f_min' and 'f_max' need {n} entries (one per muscle)")
+        code, forces, iterations, achieved, cost = grg_kernel(
+            a, b, lo, hi, self.w1, self.w2, prev, start,
             self.force_tolerance, self.max_iterations, DIRECTIONS[self.direction],
         )
-        return GrgResult(STATUS_NAMES[code], forces, int(iterations), self.cost(forces, prev), achieved - b)
+        if code == _STATUS_BAD_INPUT:
+            raise ValueError("GRG: moment arms, moments, forces and bounds must be finite, with f_min <= f_max")
+        return GrgResult(STATUS_NAMES[code], forces, int(iterations), float(cost), achieved - b)

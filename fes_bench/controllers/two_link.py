@@ -30,9 +30,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Mapping
 
 import numpy as np
+
+from muscles._jit import kernel
 
 SHOULDER = 0
 ELBOW = 1
@@ -86,6 +89,11 @@ class TwoLinkParameters:
     def replace(self, **changes: float) -> "TwoLinkParameters":
         return dataclasses.replace(self, **changes)
 
+    @cached_property
+    def packed(self) -> np.ndarray:
+        """The fields as a float array (``_P_*`` order) for the compiled dynamics."""
+        return np.array([getattr(self, f.name) for f in dataclasses.fields(self)], dtype=float)
+
 
 #: Table 2.1, "Physical": the simulated arm of section 2.2.3.
 TABLE_2_1_PHYSICAL = TwoLinkParameters(
@@ -123,23 +131,45 @@ def gravity_torque(p: TwoLinkParameters, q: np.ndarray) -> np.ndarray:
     return np.array([upper + fore, fore])
 
 
-def _bias_and_mass(p: TwoLinkParameters, q: np.ndarray, qdot: np.ndarray) -> tuple[float, float, float, float, float, float]:
-    """(M11, M12, M22, b_s, b_e, det M) with bias b = C qd + G (scalar code: it runs every sample)."""
-    m1, l_ab, l_bd = p.forearm_mass, p.forearm_com_distance, p.upper_arm_length
+_P_M1, _P_I1, _P_LAB, _P_M2, _P_I2, _P_LBD, _P_LCD, _P_G = range(8)
+
+
+@kernel
+def _terms(p: np.ndarray, q: np.ndarray, qdot: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    """(M11, M12, M22, b_s, b_e, det M) with bias b = C qd + G, from packed parameters."""
+    m1, l_ab, l_bd = p[_P_M1], p[_P_LAB], p[_P_LBD]
     qs, qe = q[SHOULDER], q[ELBOW]
     vs, ve = qdot[SHOULDER], qdot[ELBOW]
     k = m1 * l_bd * l_ab
     c = k * math.cos(qe)
     h = k * math.sin(qe)
-    m22 = p.forearm_inertia + m1 * l_ab * l_ab
+    m22 = p[_P_I1] + m1 * l_ab * l_ab
     m12 = m22 + c
-    m11 = m22 + p.upper_arm_inertia + p.upper_arm_mass * p.upper_arm_com_distance ** 2 + m1 * l_bd * l_bd + 2.0 * c
-    g = p.gravity
+    m11 = m22 + p[_P_I2] + p[_P_M2] * p[_P_LCD] * p[_P_LCD] + m1 * l_bd * l_bd + 2.0 * c
+    g = p[_P_G]
     fore = m1 * g * l_ab * math.sin(qs + qe)
-    upper = (m1 * l_bd + p.upper_arm_mass * p.upper_arm_com_distance) * g * math.sin(qs)
+    upper = (m1 * l_bd + p[_P_M2] * p[_P_LCD]) * g * math.sin(qs)
     b_s = -h * (2.0 * vs * ve + ve * ve) + upper + fore
     b_e = h * vs * vs + fore
     return m11, m12, m22, b_s, b_e, m11 * m22 - m12 * m12
+
+
+@kernel
+def _drift_and_gain(p: np.ndarray, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    m11, m12, m22, b_s, b_e, det = _terms(p, q, qdot)
+    g = np.empty((2, 2))
+    g[0, 0] = m22 / det
+    g[0, 1] = -m12 / det
+    g[1, 0] = -m12 / det
+    g[1, 1] = m11 / det
+    f = np.empty(2)
+    f[0] = -(m22 * b_s - m12 * b_e) / det
+    f[1] = -(m11 * b_e - m12 * b_s) / det
+    return f, g
+
+
+def _bias_and_mass(p: TwoLinkParameters, q: np.ndarray, qdot: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    return _terms(p.packed, np.asarray(q, dtype=float), np.asarray(qdot, dtype=float))
 
 
 def inverse_dynamics(p: TwoLinkParameters, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray) -> np.ndarray:
@@ -158,10 +188,7 @@ def forward_dynamics(p: TwoLinkParameters, q: np.ndarray, qdot: np.ndarray, tau:
 
 def drift_and_gain(p: TwoLinkParameters, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(f, g) of eq. (2.2), ``qdd = f + g tau``: f = -M^{-1}(C qd + G) (rad/s^2), g = M^{-1}."""
-    m11, m12, m22, b_s, b_e, det = _bias_and_mass(p, q, qdot)
-    inv = np.array([[m22 / det, -m12 / det], [-m12 / det, m11 / det]])
-    f = np.array([-(m22 * b_s - m12 * b_e) / det, -(m11 * b_e - m12 * b_s) / det])
-    return f, inv
+    return _drift_and_gain(p.packed, np.asarray(q, dtype=float), np.asarray(qdot, dtype=float))
 
 
 def energy(p: TwoLinkParameters, q: np.ndarray, qdot: np.ndarray) -> float:

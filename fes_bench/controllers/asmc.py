@@ -1,0 +1,757 @@
+"""Adaptive sliding-mode control (ASMC) of the arm, and its full muscle chain.
+
+Dissertation section 2.2.2, Theorem 2.2.1, in the implementable form of Remark 2.2.1:
+
+    s = de + C e,   e = q - r                                             (2.4)
+    u = -(g_n + S K_hat D_u)^{-1} (f_n - r'' + C de + S k_hat)            (2.17)
+    dk_hat/dt = Proj(k_hat, P_alpha |s|),  dK_hat/dt = Proj(K_hat, P_beta |s| |u|')   (2.11)
+
+for ``q'' = f(q, q') + g(q) u + d`` (eq. 2.2), with the nominal ``f_n``, ``g_n`` of the
+two-link model (``two_link``, eq. 2.1). ``S = diag(sat(s_i / Phi_i))`` replaces
+``sgn(s)`` (Remark 2.2.1) and ``D_u = diag(sgn(u_prev))`` uses the previous command for
+``sgn(u)``. Readings of the text:
+
+* eq. 2.13 weights the gain errors by ``P_alpha^{-1}``, ``P_beta^{-1}``, so P_alpha and
+  P_beta are the adaptation rates. Section 2.5's "alpha = 0.5, beta = 0.02" are the
+  inverses of the captions' "P_alpha = 2, beta = 50" (Figs. 2.6-2.7): the rates are 2 and
+  50. Section 2.2.3 uses 100 and 100.
+* ``eps = 1 deg`` is quoted as an angle and section 2.5 calls it "the error boundary",
+  while s is a rate. It is read as the tracking-error bound of the boundary layer
+  (Slotine and Li 1991, sec. 7.2: ``|s| <= Phi`` implies ``|e| <= Phi / C`` in steady
+  state), so the layer on s is ``Phi_i = C_i eps`` (rad/s).
+* C and the gain vectors of the text are in its order ``x = (elbow, shoulder)``; here they
+  are given per joint name, so section 2.5's ``C = diag(3, 11)`` is
+  ``{r_elbow_flex: 3, r_shoulder_elev: 11}`` (and ``diag(4, 40)`` elbow 4, shoulder 40).
+* Adaptation stops inside the boundary layer (``|s_i|`` replaced by
+  ``max(|s_i| - eps_i, 0)``, Slotine and Li 1991, sec. 7.4): with a boundary layer s does
+  not reach zero, and adapting on ``|s|`` would drive every gain to its upper bound.
+  ``dead_zone: false`` restores the literal law.
+* Proj is the projection onto the box ``[k_min, k_max]`` (and likewise for K_hat); the
+  gains are integrated by explicit Euler over the sample, which with a box is a clip.
+  The text gives no bounds. Inside the boundary layer the switching term is a gain
+  ``k_hat/Phi`` on s, which a sampled loop (period dt) resolves only while
+  ``k_hat dt / Phi < 1`` (2 is the stability limit, beyond it s chatters at the sample
+  rate). The wrappers' default ``k_max`` is therefore ``Phi/dt`` (122 rad/s^2 for C = 7,
+  eps = 1 deg at 1 kHz).
+* Eq. 2.10 is implicit in |u| and has a solution only while K_hat is small against the
+  control gain g_n (scalar: ``g u - K|u| = -v`` has none for K > g, v < 0). The sign
+  pattern predicted from u_prev is checked against the solution, corrected once, and if
+  still inconsistent (or ``g_n + S K_hat D_u`` singular) the K_hat term is dropped for
+  the sample (flagged ``fallback``). The default bound ``big_k_max`` = 0.5 keeps K_hat
+  below the smallest singular value of the nominal g_n (1.8 (rad/s^2)/(N m) for Table
+  2.1); the text's claim that K_hat handles a singular g_n is not used.
+
+Controllers (registered on import):
+
+* ``"asmc_torque"``: the joint moments (N m) of eq. 2.17 for a torque-driven arm; command
+  kind ``"joint"`` with one entry per controlled joint, in newton-metres (not the
+  normalised [-1, 1] virtual commands of other joint-kind controllers).
+* ``"asmc"``: the full chain of section 2.4.2 to six muscle excitations: ASMC moments,
+  GRG force distribution (``grg``), backstepping levels 2-3 (``backstepping``) with the
+  controller's own nominal Thelen muscles. Observes the full state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar, Mapping, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from muscles import Thelen2003Properties
+from muscles._jit import kernel
+
+from . import two_link
+from .backstepping import BacksteppingLaw, BacksteppingOutput, BacksteppingState, backstepping_kernel, isometric_force_range
+from .base import (
+    OBSERVES_FULL_STATE,
+    Controller,
+    ControllerContext,
+    Observation,
+    ReferenceSample,
+    register_controller,
+)
+from .grg import DIRECTIONS, STATUS_INFEASIBLE, STATUS_NAMES, ForceDistribution, grg_kernel, solve_small
+from .two_link import TABLE_2_1_NOMINAL, TABLE_2_1_PHYSICAL, TwoLinkParameters, _drift_and_gain
+
+DEG = math.pi / 180.0
+
+
+# --------------------------------------------------------------------------- the law
+@dataclass(frozen=True, eq=False)
+class AsmcGains:
+    """Gains of Theorem 2.2.1 for n joints (SI units; arrays in the model's joint order).
+
+    Attributes:
+        c: diagonal of C (1/s).
+        p_alpha: diagonal of P_alpha, adaptation rate of k_hat (1/s^2).
+        p_beta: diagonal of P_beta, adaptation rate of K_hat (row i scales joint i's row).
+        error_boundary: eps (rad), the tracking-error bound; the layer on s is
+            ``boundary_layer = c * eps`` (rad/s).
+        k_min, k_max: projection box of k_hat (rad/s^2), (n,).
+        big_k_min, big_k_max: projection box of K_hat ((rad/s^2)/(N m)), (n, n).
+        dead_zone: adapt only outside the boundary layer.
+    """
+
+    c: np.ndarray
+    p_alpha: np.ndarray
+    p_beta: np.ndarray
+    error_boundary: np.ndarray
+    k_min: np.ndarray
+    k_max: np.ndarray
+    big_k_min: np.ndarray
+    big_k_max: np.ndarray
+    dead_zone: bool = True
+    #: (n, 6) columns c, Phi, p_alpha, p_beta, k_min, k_max for the compiled law.
+    packed: np.ndarray = field(init=False, repr=False)
+
+    @classmethod
+    def create(
+        cls, n: int, c: ArrayLike, p_alpha: ArrayLike, p_beta: ArrayLike, error_boundary: ArrayLike,
+        k_max: ArrayLike = 50.0, big_k_max: ArrayLike = 0.5, k_min: ArrayLike = 0.0, big_k_min: ArrayLike = 0.0,
+        dead_zone: bool = True,
+    ) -> "AsmcGains":
+        def vec(value: ArrayLike, name: str, positive: bool) -> np.ndarray:
+            arr = np.asarray(value, dtype=float)
+            arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
+            if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0 if positive else arr < 0.0):
+                raise ValueError(f"ASMC: {name!r} must be {'> 0' if positive else '>= 0'}, a scalar or {n} values; got {value!r}")
+            return np.ascontiguousarray(arr)
+
+        def mat(value: ArrayLike, name: str) -> np.ndarray:
+            arr = np.asarray(value, dtype=float)
+            arr = np.full((n, n), float(arr)) if arr.ndim == 0 else arr
+            if arr.shape != (n, n) or not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
+                raise ValueError(f"ASMC: {name!r} must be >= 0, a scalar or an {n}x{n} matrix; got {value!r}")
+            return np.ascontiguousarray(arr)
+
+        gains = cls(
+            vec(c, "c", True), vec(p_alpha, "p_alpha", False), vec(p_beta, "p_beta", False),
+            vec(error_boundary, "error_boundary", True), vec(k_min, "k_min", False), vec(k_max, "k_max", False),
+            mat(big_k_min, "big_k_min"), mat(big_k_max, "big_k_max"), bool(dead_zone),
+        )
+        if np.any(gains.k_min > gains.k_max) or np.any(gains.big_k_min > gains.big_k_max):
+            raise ValueError("ASMC: projection bounds need k_min <= k_max and big_k_min <= big_k_max")
+        return gains
+
+    @property
+    def n(self) -> int:
+        return self.c.size
+
+    def __post_init__(self) -> None:
+        packed = np.column_stack(
+            [self.c, self.c * self.error_boundary, self.p_alpha, self.p_beta, self.k_min, self.k_max]
+        )
+        object.__setattr__(self, "packed", np.ascontiguousarray(packed))
+
+    @property
+    def boundary_layer(self) -> np.ndarray:
+        """Phi = C eps (rad/s), the width of sat(s/Phi)."""
+        return self.packed[:, 1]
+
+    def project(self, state: "AsmcState") -> "AsmcState":
+        """The state with its gains clipped into the projection box."""
+        return AsmcState(
+            np.clip(state.k_hat, self.k_min, self.k_max), np.clip(state.big_k_hat, self.big_k_min, self.big_k_max),
+            state.u_prev.copy(),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class AsmcState:
+    """Adaptive gains and the previous command (for sgn(u) in eq. 2.17)."""
+
+    k_hat: np.ndarray  # (n,) rad/s^2
+    big_k_hat: np.ndarray  # (n, n) (rad/s^2)/(N m)
+    u_prev: np.ndarray  # (n,) N m
+
+    @classmethod
+    def zeros(cls, n: int) -> "AsmcState":
+        return cls(np.zeros(n), np.zeros((n, n)), np.zeros(n))
+
+
+def sliding_variable(e: np.ndarray, edot: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """s = de + C e (eq. 2.4), C diagonal (rad/s)."""
+    return edot + c * e
+
+
+def saturation(s: np.ndarray, boundary_layer: np.ndarray) -> np.ndarray:
+    """sat(s/Phi) in [-1, 1]: sgn(s) outside the boundary layer, linear inside."""
+    return np.clip(s / boundary_layer, -1.0, 1.0)
+
+
+@kernel
+def _sign(x: float) -> float:
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@kernel
+def _hadamard_ratio(mat: np.ndarray) -> float:
+    """|det| / prod(row norms): 1 for orthogonal rows, 0 for a singular matrix."""
+    n = mat.shape[0]
+    m = mat.copy()
+    ratio = 1.0
+    for i in range(n):
+        norm = 0.0
+        for j in range(n):
+            norm += mat[i, j] * mat[i, j]
+        ratio /= max(math.sqrt(norm), 1e-300)
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(m[r, c]) > abs(m[p, c]):
+                p = r
+        if m[p, c] == 0.0:
+            return 0.0
+        if p != c:
+            for j in range(n):
+                m[c, j], m[p, j] = m[p, j], m[c, j]
+        ratio *= abs(m[c, c])
+        for r in range(c + 1, n):
+            f = m[r, c] / m[c, c]
+            for j in range(c, n):
+                m[r, j] -= f * m[c, j]
+    return ratio
+
+
+@kernel
+def asmc_kernel(
+    f: np.ndarray, g: np.ndarray, e: np.ndarray, edot: np.ndarray, rddot: np.ndarray, c: np.ndarray,
+    eps: np.ndarray, k_hat: np.ndarray, big_k_hat: np.ndarray, u_prev: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(u, s, fallback) of eq. 2.17, sat(s/eps) for sgn(s), sgn(u) predicted from u_prev.
+
+    Eq. 2.10 is implicit in |u|; 2.17 solves it for a predicted sign pattern D. The
+    solution is valid only if sgn(u) agrees with D where D is non-zero; if not, the
+    pattern of the first solution is tried once more. If that fails too, or
+    ``g + S K_hat D`` is singular, there is no valid solution (e.g. a scalar
+    ``g u - K|u| = -v`` has none for K > g and v < 0) and the K_hat term is dropped for the
+    sample (``fallback``): the conventional SMC law with k_hat.
+    """
+    n = f.shape[0]
+    s = np.empty(n)
+    sat = np.empty(n)
+    v = np.empty(n)
+    for i in range(n):
+        s[i] = edot[i] + c[i] * e[i]
+        sat[i] = min(max(s[i] / eps[i], -1.0), 1.0)
+        v[i] = f[i] - rddot[i] + c[i] * edot[i] + sat[i] * k_hat[i]
+    d = np.empty(n)
+    for j in range(n):
+        d[j] = _sign(u_prev[j])
+    gm = np.empty((n, n))
+    for _ in range(2):
+        for i in range(n):
+            for j in range(n):
+                gm[i, j] = g[i, j] + sat[i] * big_k_hat[i, j] * d[j]
+        if _hadamard_ratio(gm) <= 1e-9:
+            break
+        u = -solve_small(gm, v)
+        consistent = True
+        for j in range(n):
+            if d[j] != 0.0 and _sign(u[j]) != d[j]:
+                consistent = False
+        if consistent:
+            return u, s, False
+        for j in range(n):
+            d[j] = _sign(u[j])
+    return -solve_small(g, v), s, True
+
+
+@kernel
+def adapt_kernel(
+    s: np.ndarray, u: np.ndarray, eps: np.ndarray, p_alpha: np.ndarray, p_beta: np.ndarray,
+    k_hat: np.ndarray, big_k_hat: np.ndarray, k_min: np.ndarray, k_max: np.ndarray,
+    big_k_min: np.ndarray, big_k_max: np.ndarray, dead_zone: bool, dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One Euler step of eq. 2.11 with projection onto the gain box."""
+    n = s.shape[0]
+    k_new = np.empty(n)
+    big_new = np.empty((n, n))
+    for i in range(n):
+        mag = max(abs(s[i]) - eps[i], 0.0) if dead_zone else abs(s[i])
+        k_new[i] = min(max(k_hat[i] + dt * p_alpha[i] * mag, k_min[i]), k_max[i])
+        for j in range(n):
+            big = big_k_hat[i, j] + dt * p_beta[i] * mag * abs(u[j])
+            big_new[i, j] = min(max(big, big_k_min[i, j]), big_k_max[i, j])
+    return k_new, big_new
+
+
+@kernel
+def _asmc_update(
+    f: np.ndarray, g: np.ndarray, e: np.ndarray, edot: np.ndarray, rddot: np.ndarray, packed: np.ndarray,
+    big_k_min: np.ndarray, big_k_max: np.ndarray, k_hat: np.ndarray, big_k_hat: np.ndarray, u_prev: np.ndarray,
+    dead_zone: bool, dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """``asmc_kernel`` then ``adapt_kernel`` in one compiled call (columns of ``AsmcGains.packed``)."""
+    c = packed[:, 0].copy()
+    phi = packed[:, 1].copy()
+    u, s, fallback = asmc_kernel(f, g, e, edot, rddot, c, phi, k_hat, big_k_hat, u_prev)
+    k_new, big_new = adapt_kernel(
+        s, u, phi, packed[:, 2].copy(), packed[:, 3].copy(), k_hat, big_k_hat, packed[:, 4].copy(),
+        packed[:, 5].copy(), big_k_min, big_k_max, dead_zone, dt,
+    )
+    return u, s, k_new, big_new, fallback
+
+
+@dataclass(frozen=True, eq=False)
+class AsmcOutput:
+    """One ASMC sample: the command, the sliding variable and the next state."""
+
+    u: np.ndarray  # N m (joint moments)
+    s: np.ndarray  # rad/s
+    state: AsmcState
+    fallback: bool  # no consistent solution of eq. 2.10: K_hat term dropped this sample
+
+
+def asmc_step(
+    gains: AsmcGains, state: AsmcState, f: np.ndarray, g: np.ndarray, e: np.ndarray, edot: np.ndarray,
+    rddot: np.ndarray, dt: float,
+) -> AsmcOutput:
+    """Eq. 2.17 with the current gains, then eq. 2.11 over the sample ``dt`` (s)."""
+    u, s, k_new, big_new, fallback = _asmc_update(
+        f, g, e, edot, rddot, gains.packed, gains.big_k_min, gains.big_k_max, state.k_hat, state.big_k_hat,
+        state.u_prev, gains.dead_zone, dt,
+    )
+    return AsmcOutput(u, s, AsmcState(k_new, big_new, u), bool(fallback))
+
+
+# --------------------------------------------------------------------------- the chain
+@kernel
+def chain_kernel(
+    arm: np.ndarray, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray,
+    gains: np.ndarray, big_k_min: np.ndarray, big_k_max: np.ndarray, dead_zone: bool,
+    k_hat: np.ndarray, big_k_hat: np.ndarray, u_prev: np.ndarray,
+    arms: np.ndarray, lmt: np.ndarray, lf: np.ndarray, act: np.ndarray, params: np.ndarray,
+    f_min: np.ndarray, f_max: np.ndarray, isometric: bool, w1: np.ndarray, w2: np.ndarray,
+    force_tolerance: float, max_iterations: int, direction: int,
+    f_prev: np.ndarray, bs_gains: np.ndarray, cross: float, a_d_prev: np.ndarray, started: bool,
+    anti_windup: bool, dt: float, bs_out: np.ndarray, flags: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool, int, np.ndarray, int]:
+    """One sample of the chapter-2 chain, compiled end to end.
+
+    The composition ``two_link.drift_and_gain`` -> ``asmc_step`` -> isometric bounds ->
+    ``ForceDistribution.solve`` -> ``BacksteppingLaw.step`` (with the anti-windup rule of
+    ``AsmcController``), in one call so that a 1 kHz controller pays one dispatch.
+    Returns ``(u, s, k_new, big_k_new, u_prev_new, fallback, grg_status, forces,
+    grg_iterations)``; ``bs_out``/``flags`` receive the backstepping outputs.
+    """
+    n_m = lmt.shape[0]
+    f, g = _drift_and_gain(arm, q, qd)
+    u, s, k_new, big_new, fallback = _asmc_update(
+        f, g, q - r, qd - rd, rdd, gains, big_k_min, big_k_max, k_hat, big_k_hat, u_prev, dead_zone, dt
+    )
+    nj = q.shape[0]
+    a = np.empty((nj, n_m))
+    lmt_dot = np.empty(n_m)
+    for i in range(n_m):
+        acc = 0.0
+        for j in range(nj):
+            a[j, i] = arms[i, j]
+            acc += arms[i, j] * qd[j]
+        lmt_dot[i] = -acc  # dl_MT/dt = -r' qd (OpenSim sign)
+    lo = f_min.copy()
+    hi = f_max.copy()
+    if isometric:
+        iso_lo = np.empty(n_m)
+        iso_hi = np.empty(n_m)
+        isometric_force_range(params, lf, iso_lo, iso_hi)
+        for i in range(n_m):
+            lo[i] = max(lo[i], iso_lo[i])
+            hi[i] = max(min(hi[i], iso_hi[i]), lo[i])
+    status, forces, iterations, achieved, _ = grg_kernel(
+        a, u, lo, hi, w1, w2, f_prev, f_prev, force_tolerance, max_iterations, direction
+    )
+    u_next = u.copy()
+    if status == STATUS_INFEASIBLE and anti_windup:
+        k_new = k_hat.copy()
+        big_new = big_k_hat.copy()
+        u_next = achieved
+    coupling = np.zeros(n_m)
+    if cross != 0.0:
+        w = np.empty(nj)
+        for j in range(nj):
+            acc = 0.0
+            for i in range(nj):
+                acc += g[i, j] * s[i] / (gains[i, 1] * gains[i, 1])
+            w[j] = acc
+        for i in range(n_m):
+            acc = 0.0
+            for j in range(nj):
+                acc += a[j, i] * w[j]
+            coupling[i] = acc
+    force_dot = np.zeros(n_m)
+    if started:
+        for i in range(n_m):
+            force_dot[i] = (forces[i] - f_prev[i]) / dt
+    backstepping_kernel(
+        params, lmt, lmt_dot, lf, act, forces, force_dot, coupling, a_d_prev, started, dt,
+        bs_gains[:, 0].copy(), bs_gains[:, 1].copy(), bs_gains[:, 2].copy(), bs_gains[:, 3].copy(),
+        cross, bs_out, flags,
+    )
+    return u, s, k_new, big_new, u_next, fallback, status, forces, iterations
+
+
+# --------------------------------------------------------------------------- wrappers
+_ARM26_SHOULDER = "r_shoulder_elev"
+_ARM26_ELBOW = "r_elbow_flex"
+
+MomentArmFunction = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def _check_keys(name: str, params: Mapping[str, Any], allowed: Sequence[str]) -> None:
+    unknown = sorted(set(params) - set(allowed))
+    if unknown:
+        raise ValueError(
+            f"controller {name!r}: unknown parameter(s) {', '.join(map(repr, unknown))}; allowed: {', '.join(sorted(allowed))}"
+        )
+
+
+class _TwoLinkAsmc(Controller):
+    """Shared parameter handling and the ASMC layer of both wrappers."""
+
+    observes: ClassVar[str] = OBSERVES_FULL_STATE
+    _ASMC_KEYS: ClassVar[tuple[str, ...]] = (
+        "shoulder_joint", "elbow_joint", "arm", "c", "p_alpha", "p_beta", "error_boundary",
+        "k_max", "big_k_max", "k_initial", "big_k_initial", "dead_zone",
+    )
+    #: Defaults of the gains, per joint in model order (shoulder, elbow).
+    _DEFAULTS: ClassVar[Mapping[str, Any]] = {"c": (7.0, 7.0), "p_alpha": 100.0, "p_beta": 100.0}
+
+    def __init__(self, params: Mapping[str, Any], context: ControllerContext):
+        super().__init__(params, context)
+        p = self.params
+        if context.command_kind not in self.command_kinds:
+            raise ValueError(
+                f"controller {self.name!r}: command_kind {context.command_kind!r} is not supported; "
+                f"allowed: {', '.join(self.command_kinds)}"
+            )
+        if context.sample_time <= 0.0:
+            raise ValueError(f"controller {self.name!r}: sample_time must be > 0, got {context.sample_time!r}")
+        shoulder = str(p.get("shoulder_joint", _ARM26_SHOULDER))
+        elbow = str(p.get("elbow_joint", _ARM26_ELBOW))
+        for key, joint in (("shoulder_joint", shoulder), ("elbow_joint", elbow)):
+            if joint not in context.joints:
+                raise ValueError(
+                    f"controller {self.name!r}: {key} {joint!r} is not a controlled joint; "
+                    f"controlled: {', '.join(context.joints)} (the two-link ASMC needs both joints)"
+                )
+        self.model_joints = (shoulder, elbow)
+        # reference/command order (context.joints) <-> model order (shoulder, elbow)
+        self._ref_index = np.array([context.joints.index(j) for j in self.model_joints])
+        free = tuple(context.extras.get("free_joints", context.joints))
+        missing = [j for j in self.model_joints if j not in free]
+        if missing:
+            raise ValueError(
+                f"controller {self.name!r}: joints {missing} are not in the observed free joints {free}; "
+                "set context.extras['free_joints'] to the order of Observation.q_all"
+            )
+        self.free_joints = free
+        self._state_index = np.array([free.index(j) for j in self.model_joints])
+        self.arm = self._arm_parameters(p.get("arm", "nominal"))
+        self.gains = AsmcGains.create(
+            2,
+            self._per_joint(p, "c", self._DEFAULTS["c"]),
+            self._per_joint(p, "p_alpha", self._DEFAULTS["p_alpha"]),
+            self._per_joint(p, "p_beta", self._DEFAULTS["p_beta"]),
+            self._per_joint(p, "error_boundary", DEG),
+            k_max=self._per_joint(p, "k_max", self._default_k_max(p)),
+            big_k_max=p.get("big_k_max", 0.5),
+            dead_zone=bool(p.get("dead_zone", True)),
+        )
+        self._k_initial = self._per_joint(p, "k_initial", 0.0)
+        self._big_k_initial = np.broadcast_to(np.asarray(p.get("big_k_initial", 0.0), dtype=float), (2, 2)).copy()
+        self.dt = float(context.sample_time)
+        self.asmc_state = AsmcState.zeros(2)
+        self._last = None
+
+    # ------------------------------------------------------------- parameters
+    def _default_k_max(self, p: Mapping[str, Any]) -> np.ndarray:
+        """Phi/dt = C eps/dt per joint: the largest k_hat whose boundary layer the sampling resolves."""
+        c = self._per_joint(p, "c", self._DEFAULTS["c"])
+        return c * self._per_joint(p, "error_boundary", DEG) / self.context.sample_time
+
+    def _arm_parameters(self, spec: Any) -> TwoLinkParameters:
+        if isinstance(spec, TwoLinkParameters):
+            return spec
+        if spec == "nominal":
+            return TABLE_2_1_NOMINAL
+        if spec == "physical":
+            return TABLE_2_1_PHYSICAL
+        if isinstance(spec, Mapping):
+            base = dict(spec)
+            start = base.pop("base", "nominal")
+            if start not in ("nominal", "physical"):
+                raise ValueError(f"controller {self.name!r}: arm.base = {start!r}; allowed: nominal, physical")
+            ref = TABLE_2_1_NOMINAL if start == "nominal" else TABLE_2_1_PHYSICAL
+            values = {f: getattr(ref, f) for f in ref.__dataclass_fields__}
+            unknown = sorted(set(base) - set(values))
+            if unknown:
+                raise ValueError(
+                    f"controller {self.name!r}: unknown arm parameter(s) {', '.join(map(repr, unknown))}; "
+                    f"allowed: base, {', '.join(sorted(values))}"
+                )
+            values.update({k: float(v) for k, v in base.items()})
+            return TwoLinkParameters(**values)
+        raise ValueError(
+            f"controller {self.name!r}: 'arm' = {spec!r}; allowed: 'nominal', 'physical' (Table 2.1) or a mapping "
+            "of TwoLinkParameters fields"
+        )
+
+    def _per_joint(self, p: Mapping[str, Any], key: str, default: float | tuple[float, float]) -> np.ndarray:
+        """A per-joint gain in model order from a scalar, a list in context.joints order or {joint: value}.
+
+        ``default`` (used when ``key`` is absent) is a scalar or a pair in model order.
+        """
+        if key not in p:
+            return np.broadcast_to(np.asarray(default, dtype=float), (2,)).copy()
+        value = p[key]
+        if isinstance(value, Mapping):
+            unknown = sorted(set(value) - set(self.model_joints))
+            if unknown or len(value) != 2:
+                raise ValueError(
+                    f"controller {self.name!r}: {key!r} needs exactly the joints {', '.join(self.model_joints)}; got {dict(value)}"
+                )
+            return np.array([float(value[j]) for j in self.model_joints])
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim == 0:
+            return np.full(2, float(arr))
+        if arr.shape != (len(self.context.joints),):
+            raise ValueError(
+                f"controller {self.name!r}: {key!r} = {value!r}; give a scalar, {len(self.context.joints)} values in "
+                f"the order {list(self.context.joints)}, or a mapping joint -> value"
+            )
+        return arr[self._ref_index].astype(float)
+
+    # ------------------------------------------------------------- the ASMC layer
+    def reset(self, obs: Observation, ref: ReferenceSample) -> None:
+        self.asmc_state = self.gains.project(
+            AsmcState(self._k_initial.copy(), self._big_k_initial.copy(), np.zeros(2))
+        )
+        self._last = None
+
+    def _state(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+        if obs.q_all is None or obs.qdot_all is None:
+            raise ValueError(f"controller {self.name!r} observes the full state; Observation.q_all/qdot_all are missing")
+        return obs.q_all[self._state_index], obs.qdot_all[self._state_index]
+
+    def _asmc(self, q: np.ndarray, qd: np.ndarray, ref: ReferenceSample) -> "AsmcOutput":
+        i = self._ref_index
+        f, g = two_link.drift_and_gain(self.arm, q, qd)
+        out = asmc_step(self.gains, self.asmc_state, f, g, q - ref.r[i], qd - ref.rdot[i], ref.rddot[i], self.dt)
+        self.asmc_state = out.state
+        self._g = g
+        return out
+
+    def _asmc_internals(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        if self._last is None:
+            return out
+        for k, joint in enumerate(self.model_joints):
+            out[f"s.{joint}"] = float(self._last.s[k])
+            out[f"tau.{joint}"] = float(self._last.u[k])
+            out[f"k_hat.{joint}"] = float(self.asmc_state.k_hat[k])
+            for kk, other in enumerate(self.model_joints):
+                out[f"big_k_hat.{joint}.{other}"] = float(self.asmc_state.big_k_hat[k, kk])
+        out["fallback"] = float(self._last.fallback)
+        return out
+
+
+@register_controller
+class AsmcTorqueController(_TwoLinkAsmc):
+    """ASMC of eq. 2.17 commanding joint moments (N m) of a torque-driven two-link arm.
+
+    Params: ``c`` (1/s), ``p_alpha``, ``p_beta``, ``error_boundary`` (rad), ``k_max``,
+    ``k_initial`` (per joint: scalar, list in ``context.joints`` order or {joint: value});
+    ``big_k_max``, ``big_k_initial`` (scalar or 2x2, model order shoulder/elbow);
+    ``dead_zone``; ``arm`` (``"nominal"``, ``"physical"`` or a mapping of
+    ``TwoLinkParameters`` fields, optional ``base``); ``shoulder_joint``, ``elbow_joint``.
+    Defaults are section 2.2.3's: C = diag(7, 7), P_alpha = P_beta = 100, eps = 1 deg.
+    """
+
+    name: ClassVar[str] = "asmc_torque"
+    description: ClassVar[str] = "Adaptive sliding-mode control (dissertation eq. 2.17), joint torques in N m"
+    command_kinds: ClassVar[tuple[str, ...]] = ("joint",)
+
+    def __init__(self, params: Mapping[str, Any], context: ControllerContext):
+        _check_keys(self.name, params, self._ASMC_KEYS)
+        super().__init__(params, context)
+
+    def compute(self, obs: Observation, ref: ReferenceSample) -> np.ndarray:
+        q, qd = self._state(obs)
+        self._last = self._asmc(q, qd, ref)
+        command = np.zeros(len(self.context.joints))
+        command[self._ref_index] = self._last.u
+        return command
+
+    def internals(self) -> Mapping[str, float]:
+        return self._asmc_internals()
+
+
+def _arm26_muscle_properties(names: Sequence[str]) -> list[Thelen2003Properties]:
+    from importlib.resources import files
+
+    from arm_models.osim import read_osim
+
+    model = read_osim(str(files("arm_models") / "data" / "arm26.osim"))
+    known = {m.name: m for m in model.muscles}
+    missing = [n for n in names if n not in known]
+    if missing:
+        raise ValueError(f"controller 'asmc': muscles {missing} are not in Arm26 ({', '.join(known)}); "
+                         "pass context.extras['muscle_properties']")
+    return [Thelen2003Properties(name=n, **known[n].properties) for n in names]
+
+
+@register_controller
+class AsmcController(_TwoLinkAsmc):
+    """The chapter-2 chain: ASMC moments -> GRG forces -> backstepping -> excitations.
+
+    Needs, besides the ASMC params of ``asmc_torque``:
+
+    * moment arms: ``context.extras["moment_arms"]``, a callable ``q -> (mtu_lengths (M,),
+      moment_arms (M, 2))`` with q and the columns in model order (shoulder, elbow), rows
+      in ``context.muscles`` order, OpenSim's sign (positive when tension rotates the
+      coordinate positively, r = -dl_MT/dq); otherwise
+      ``arm_models.arm26.MomentArms(context.nominal).at``, which is exactly that for Arm26;
+    * nominal muscles: ``context.extras["muscle_properties"]`` (Thelen2003Properties in
+      ``context.muscles`` order), else ``context.nominal.muscle_properties`` (an
+      ``Arm26Spec``), else Arm26's .osim file.
+
+    Params ``grg`` (``ForceDistribution.create`` arguments: ``w1``, ``w2``, ``f_min``,
+    ``f_max`` (default the muscles' max isometric forces), ``force_tolerance``,
+    ``max_iterations``, ``direction``) and ``backstepping`` (``BacksteppingLaw.create``
+    arguments). Defaults for the ASMC layer are section 2.5's: C = diag(3, 11) (elbow,
+    shoulder), P_alpha = 2, P_beta = 50, eps = 1 deg.
+    """
+
+    name: ClassVar[str] = "asmc"
+    description: ClassVar[str] = "ASMC + GRG force distribution + backstepping to excitations (dissertation ch. 2)"
+    command_kinds: ClassVar[tuple[str, ...]] = ("muscle",)
+    _DEFAULTS: ClassVar[Mapping[str, Any]] = {"c": (11.0, 3.0), "p_alpha": 2.0, "p_beta": 50.0}
+
+    def __init__(self, params: Mapping[str, Any], context: ControllerContext):
+        _check_keys(self.name, params, self._ASMC_KEYS + ("grg", "backstepping", "anti_windup"))
+        super().__init__(params, context)
+        self._anti_windup = bool(self.params.get("anti_windup", True))
+        if context.muscle_model != "thelen":
+            raise ValueError(f"controller 'asmc': muscle_model {context.muscle_model!r} unsupported; allowed: thelen")
+        props = context.extras.get("muscle_properties")
+        if props is None and hasattr(context.nominal, "muscle_properties"):
+            table = context.nominal.muscle_properties
+            missing = [m for m in context.muscles if m not in table]
+            if missing:
+                raise ValueError(f"controller 'asmc': context.nominal has no properties for muscles {missing}")
+            props = [Thelen2003Properties(name=m, **dict(table[m])) for m in context.muscles]
+        if props is None:
+            props = _arm26_muscle_properties(context.muscles)
+        props = list(props)
+        if [p.name for p in props] != list(context.muscles):
+            raise ValueError(
+                f"controller 'asmc': muscle_properties names {[p.name for p in props]} differ from context.muscles "
+                f"{list(context.muscles)}"
+            )
+        self.moment_arms = self._moment_arm_function(context)
+        bs = dict(self.params.get("backstepping", {}))
+        try:
+            self.law = BacksteppingLaw.create(props, **bs)
+        except TypeError as exc:
+            raise ValueError(f"controller 'asmc': bad backstepping parameters {bs}: {exc}") from None
+        grg = dict(self.params.get("grg", {}))
+        bounds = grg.pop("force_bounds", "isometric")
+        if bounds not in ("isometric", "constant"):
+            raise ValueError(f"controller 'asmc': grg.force_bounds = {bounds!r}; allowed: isometric, constant")
+        self._isometric_bounds = bounds == "isometric"
+        grg.setdefault("f_min", np.zeros(len(props)))
+        grg.setdefault("f_max", [p.max_isometric_force for p in props])
+        try:
+            self.distribution = ForceDistribution.create(**grg)
+        except TypeError as exc:
+            raise ValueError(f"controller 'asmc': bad grg parameters {grg}: {exc}") from None
+        n = len(props)
+        self._n_muscles = n
+        self.bs_state = self.law.initial_state()
+        self.f_prev = np.zeros(n)
+        self._grg_iterations: list[int] = []
+        self._grg_status = np.zeros(len(STATUS_NAMES), dtype=np.int64)
+        self._bs_gains = np.ascontiguousarray(np.column_stack([
+            self.law.fiber_length_gain, self.law.fiber_length_boundary, self.law.activation_gain,
+            self.law.activation_boundary,
+        ]))
+        self._last_status = -1
+        self._last_bs = None
+
+    def _moment_arm_function(self, context: ControllerContext) -> MomentArmFunction:
+        fn = context.extras.get("moment_arms")
+        if fn is not None:
+            if not callable(fn):
+                raise ValueError("controller 'asmc': context.extras['moment_arms'] must be callable q_all -> (lengths, arms)")
+            return fn
+        try:
+            from arm_models.arm26 import MomentArms  # type: ignore[import-not-found]
+        except ImportError:
+            raise ValueError(
+                "controller 'asmc': no moment arms; pass context.extras['moment_arms'] "
+                "(arm_models.arm26.MomentArms is not available)"
+            ) from None
+        return MomentArms(context.nominal).at
+
+    def reset(self, obs: Observation, ref: ReferenceSample) -> None:
+        super().reset(obs, ref)
+        self.bs_state = self.law.initial_state()
+        self.f_prev = (np.clip(obs.tendon_force, self.distribution.f_min, self.distribution.f_max)
+                       if obs.tendon_force is not None else np.zeros(self._n_muscles))
+        self._grg_iterations = []
+        self._grg_status[:] = 0
+        self._last_status = -1
+        self._last_bs = None
+
+    def compute(self, obs: Observation, ref: ReferenceSample) -> np.ndarray:
+        if obs.activation is None or obs.fiber_length is None:
+            raise ValueError("controller 'asmc' observes the full state; Observation.activation/fiber_length are missing")
+        q, qd = self._state(obs)
+        i = self._ref_index
+        lmt, arms = self.moment_arms(q)
+        st, bs, dist, law = self.asmc_state, self.bs_state, self.distribution, self.law
+        bs_out = np.empty((self._n_muscles, 6))
+        flags = np.empty(self._n_muscles, dtype=np.int64)
+        u, s, k_new, big_new, u_next, fallback, status, forces, iterations = chain_kernel(
+            self.arm.packed, q, qd, ref.r[i], ref.rdot[i], ref.rddot[i],
+            self.gains.packed, self.gains.big_k_min, self.gains.big_k_max, self.gains.dead_zone,
+            st.k_hat, st.big_k_hat, st.u_prev,
+            np.ascontiguousarray(arms, dtype=float), np.ascontiguousarray(lmt, dtype=float),
+            np.ascontiguousarray(obs.fiber_length, dtype=float), np.ascontiguousarray(obs.activation, dtype=float),
+            law.muscles.params, dist.f_min, dist.f_max, self._isometric_bounds, dist.w1, dist.w2,
+            dist.force_tolerance, dist.max_iterations, DIRECTIONS[dist.direction],
+            self.f_prev, self._bs_gains, law.cross_coupling, bs.a_d, bs.started,
+            self._anti_windup, self.dt, bs_out, flags,
+        )
+        self.asmc_state = AsmcState(k_new, big_new, u_next)
+        self._last = AsmcOutput(u, s, self.asmc_state, bool(fallback))
+        self.bs_state = BacksteppingState(forces, bs_out[:, 1].copy(), True)
+        self.f_prev = forces
+        self._grg_status[status] += 1
+        self._grg_iterations.append(int(iterations))
+        self._last_status = int(status)
+        self._last_bs = bs_out
+        return bs_out[:, 0].copy()
+
+    def internals(self) -> Mapping[str, float]:
+        out = self._asmc_internals()
+        if self._last_bs is not None:
+            out["grg.iterations"] = float(self._grg_iterations[-1])
+            out["grg.status"] = float(self._last_status)
+            for k, m in enumerate(self.context.muscles):
+                out[f"force_d.{m}"] = float(self.f_prev[k])
+                out[f"activation_d.{m}"] = float(self._last_bs[k, 1])
+                out[f"fiber_length_d.{m}"] = float(self._last_bs[k, 2])
+        return out
+
+    def metrics(self) -> Mapping[str, Any]:
+        its = np.asarray(self._grg_iterations, dtype=float)
+        return {
+            "grg_mean_iterations": float(its.mean()) if its.size else 0.0,
+            "grg_max_iterations": int(its.max()) if its.size else 0,
+            "grg_status_counts": {name: int(c) for name, c in zip(STATUS_NAMES, self._grg_status)},
+        }
