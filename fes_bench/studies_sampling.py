@@ -13,13 +13,19 @@ A sampling method gives a design ``U`` of shape (runs, dimensions) in the unit c
   A with column i taken from B, so ``runs = N (d + 2)`` with N a power of two (Saltelli 2002,
   Saltelli et al. 2010; the layout ``scipy.stats.sobol_indices`` takes).
 
-Everything random comes from ``numpy.random.SeedSequence(study_seed)``: its first child seeds
-the design's generator, its second child spawns one protocol seed per sample, the same for
-every controller, so a study is reproducible from its seed alone.
+Everything random comes from the study seed. A Monte Carlo or Latin hypercube column is
+drawn by its own generator, seeded by ``SeedSequence([study_seed, hash(parameter name)])``
+(a Latin hypercube is independent random permutations per axis, so this is still one): two
+studies with the same seed, runs and parameter names sample the same patients, whatever
+else either of them perturbs (the tremor study adds tremor frequency to the tracking
+study's patients). A Sobol design is joint, from the first child of
+``SeedSequence(study_seed)``. The second child spawns one protocol seed per sample, the same
+for every controller, so a study is reproducible from its seed alone.
 """
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import math
 from dataclasses import dataclass
@@ -115,6 +121,12 @@ def sobol_run_counts(d: int, count: int = 4) -> list[int]:
     return [(2 ** k) * (d + 2) for k in range(1, count + 1)]
 
 
+def column_seed(study_seed: int, name: str) -> np.random.SeedSequence:
+    """The seed of one parameter's column: the study seed and a stable hash of its name."""
+    digest = int.from_bytes(hashlib.sha256(name.encode()).digest()[:8], "little")
+    return np.random.SeedSequence([study_seed, digest])
+
+
 def grid_size(dims: tuple[Dimension, ...]) -> int:
     return int(np.prod([len(d.grid_units()) for d in dims])) if dims else 0
 
@@ -140,12 +152,13 @@ def unit_design(method: str, dims: tuple[Dimension, ...], runs: int | None, stud
         return np.array(list(itertools.product(*axes)), dtype=float).reshape(-1, d)
     if runs is None or runs < 1:
         raise ValueError(f"sampling method {method!r} needs runs >= 1")
-    if method == "monte_carlo":
-        return gen.random((runs, d))
     from scipy.stats import qmc
 
+    columns = [np.random.default_rng(column_seed(study_seed, dim.name)) for dim in dims]
+    if method == "monte_carlo":
+        return np.column_stack([g.random(runs) for g in columns]).reshape(runs, d)
     if method == "latin_hypercube":
-        return _qmc(qmc.LatinHypercube, d, gen).random(runs)
+        return np.column_stack([_qmc(qmc.LatinHypercube, 1, g).random(runs)[:, 0] for g in columns]).reshape(runs, d)
     if method == "sobol":
         n = sobol_base_points(runs, d)
         if n is None:

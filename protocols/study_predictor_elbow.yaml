@@ -1,12 +1,13 @@
-# Robustness of the chapter-5 elbow tracking controller across patients.
-# Base: protocols/pid_elbow_sine.yaml until protocols/predictor_elbow_sine.yaml lands
-# (then switch `base:` and `controllers:`); `fes-bench study` on this file runs it.
+# Robustness of the chapter-5 adaptive predictor-based elbow controller across patients:
+# `fes-bench study protocols/study_predictor_elbow.yaml --out runs/study_predictor_elbow`.
 name: study_predictor_elbow
 description: >-
-  Elbow tracking of 25 sin(t) + 90 deg over 200 perturbed patients: every muscle's max
-  isometric force (+-30 %), optimal fiber length (+-10 %) and tendon slack length (+-5 %)
-  independently, forearm mass +-20 %, Thelen or Millard muscles; 5 s runs, Latin hypercube.
-base: pid_elbow_sine.yaml
+  Dissertation section 5.9 elbow tracking (25 sin(t) + 90 deg, predictor-based output
+  feedback) over 200 perturbed patients: every muscle's max isometric force (+-30 %), optimal
+  fiber length (+-10 %) and tendon slack length (+-5 %) independently, forearm mass +-20 %,
+  Thelen or Millard muscles; 5 s runs, Latin hypercube. The controller keeps the section 5.9
+  tuning for every patient.
+base: predictor_elbow_sine.yaml
 overrides:
   simulation: {duration: 5.0}
 perturb:
@@ -19,7 +20,7 @@ sampling:
   method: latin_hypercube
   runs: 200
   seed: 1
-controllers: [pid]
+controllers: [predictor]
 summary:
   rank_by: r_elbow_flex.settled.rms_error_deg
   worse: higher
