@@ -463,11 +463,11 @@ class CMCModel:
     """The controller's own model of the arm: muscles, geometry and rigid-body dynamics.
 
     Built from ``context.nominal`` (an ``Arm26Spec``) and ``context.muscle_model``, never
-    from the plant; the window is integrated in ``window_steps`` steps of ``step`` s.
+    from the plant; the window is integrated in ``window_steps`` equal steps (the plant's).
     ``solve`` runs one CMC window from a full state.
     """
 
-    def __init__(self, context: ControllerContext, params: CMCParams, window_steps: int, step: float):
+    def __init__(self, context: ControllerContext, params: CMCParams, window_steps: int):
         from arm_models.arm26 import ARM26_JOINTS, Arm26Spec, MomentArms, compile_arm
 
         from ..plant import muscle_model
@@ -494,17 +494,22 @@ class CMCModel:
         self.free_in_full = np.array([ARM26_JOINTS.index(j) for j in self.free], dtype=np.int64)
         self.qadr = np.array([self.arm.qpos_index[j] for j in self.free], dtype=np.int64)
         self.window = params.cmc_time_window
-        self.n_steps = window_steps
-        self.h = step
         nm = len(context.muscles)
         self.u_lo = np.full(nm, params.min_excitation)
         self.u_hi = np.full(nm, params.max_excitation)
         self.lmt = np.empty((window_steps, nm))
         self.vmt = np.empty((window_steps, nm))
         self.mass = np.empty((self.arm.model.nv, self.arm.model.nv))
-        self.solve(np.zeros(len(self.free)), np.zeros(len(self.free)), np.full(nm, 0.05),
-                   self.muscles.equilibrium(0.05, self.geometry.at(self.full_q)[0].copy()).fiber_length,
-                   *(np.zeros(len(self.rows)),) * 4)  # load (or compile) the kernels before any timing
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load (or compile) the kernels now, so that timing a run measures control, not numba."""
+        nf, nm = len(self.free), self.u_lo.shape[0]
+        lf = self.muscles.equilibrium(0.05, self.geometry.at(self.full_q)[0].copy()).fiber_length
+        try:
+            self.solve(np.zeros(nf), np.zeros(nf), np.full(nm, 0.05), lf, *(np.zeros(len(self.rows)),) * 4)
+        except CMCInfeasible:
+            pass
 
     def geometry_at(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """MTU lengths (m), lengthening speeds (m/s) and moment arms ``R`` (nm, nf) at a state."""
@@ -564,7 +569,7 @@ def initial_activations(context: ControllerContext, params: CMCParams, q: np.nda
     ``qd``), forces linear in ``a`` between the excitation bounds, then each activation
     bisected so that its equilibrium force is the chosen one. ``q``, ``qd``: free joints.
     """
-    model = CMCModel(context, params, 1, params.cmc_time_window)
+    model = CMCModel(context, params, 1)
     nm = len(context.muscles)
     lmt, vmt, R = model.geometry_at(np.asarray(q, float), np.asarray(qd, float))
     lo = np.full(nm, params.min_excitation)
@@ -624,7 +629,7 @@ class CMC(Controller):
         if context.command_kind != "muscle":
             raise ValueError("controller 'cmc': emits one excitation per muscle; remove controller.mapping")
         step = float(context.extras.get("timestep", 0.001))
-        self.model = CMCModel(context, params, window_steps(context.sample_time, params.cmc_time_window, step), step)
+        self.model = CMCModel(context, params, window_steps(context.sample_time, params.cmc_time_window, step))
         free = tuple(context.extras.get("free_joints", self.model.free))
         if free != self.model.free:
             raise ValueError(f"controller 'cmc': extras.free_joints {free} differ from the nominal model's {self.model.free}")
