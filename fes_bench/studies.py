@@ -681,7 +681,7 @@ def run_study_cli(args: Any) -> int:
     from .studies_store import StudyMismatch
 
     try:
-        kind, address = parse_executor(args.executor)
+        parse_executor(args.executor)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.workers is not None and args.workers < 1:

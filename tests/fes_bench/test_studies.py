@@ -152,6 +152,19 @@ def test_design_properties(tmp_path):
         assert np.array_equal(ab[:, i], b[:, i])
 
 
+def test_studies_sharing_seed_runs_and_names_sample_the_same_patients(tmp_path):
+    patients = {"muscles.*.max_isometric_force": {"relative": [-0.3, 0.3]},
+                "bodies.r_ulna_radius_hand.mass": {"relative": [-0.2, 0.2]}}
+    sampling = {"method": "latin_hypercube", "runs": 12, "seed": 4}
+    a = load_study(write_study(tmp_path / "a", {**STUDY, "perturb": patients, "sampling": sampling}))
+    b = load_study(write_study(tmp_path / "b", {**STUDY, "sampling": sampling,
+                                                "perturb": {**patients, "sensors.noise_std": {"range": [0.0, 0.2]}}}))
+    d = len(a.dimensions)
+    assert [x.name for x in b.dimensions[:d]] == [x.name for x in a.dimensions]
+    assert np.array_equal(a.unit, b.unit[:, :d]) and a.seeds == b.seeds
+    assert len(set(b.unit[:, d])) == 12  # the extra parameter is sampled too
+
+
 BAD = [
     ({"perturb": {"muscles.FOO.max_isometric_force": {"relative": [-0.1, 0.1]}}}, "perturb.muscles.FOO.max_isometric_force", "unknown muscle"),
     ({"perturb": {"muscles.*.strength": {"relative": [-0.1, 0.1]}}}, "perturb.muscles.*.strength", "unknown muscle property"),
@@ -410,3 +423,17 @@ def test_interrupted_study_keeps_finished_runs_and_exits_130(tmp_path, monkeypat
     assert main(["study", str(path), "--out", str(out), "--executor", "serial", "--resume", "--quiet"]) == 0
     final = pd.read_parquet(out / "runs.parquet")
     assert len(final) == 12 and final["run_id"].is_unique and (out / "summary.md").is_file()
+
+
+def test_record_worst_writes_rerun_recordings(local_run, tmp_path):
+    from fes_bench.studies_summary import record_worst
+
+    study, outcome = local_run
+    lines = record_worst(study, outcome.table, tmp_path, 1)
+    # one per controller: the successful run with the highest rank metric
+    ok = outcome.table[outcome.table["status"] == "ok"]
+    expected = ok.loc[ok.groupby("controller")["metric.r_elbow_flex.all.rms_error_deg"].idxmax(), "run_id"]
+    assert sorted(line.split()[1] for line in lines) == sorted(expected)
+    for rid in expected:
+        rrd = tmp_path / "worst" / rid / "run.rrd"
+        assert rrd.stat().st_size > 1000 and (tmp_path / "worst" / rid / "metrics.json").is_file()
