@@ -231,27 +231,28 @@ def _complete_basics(
 def _phase1(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray, btol: np.ndarray) -> float:
     """Bounded-variable simplex minimising sum |b - A x| from x (modified in place).
 
-    Artificial variables y_k >= 0 with columns sign(r_k) e_k start basic at |r_k|; real
-    variables start non-basic at their (clipped) warm-start values, possibly interior.
-    Bland's rule (lowest index enters and leaves) prevents cycling. Returns the minimum of
-    the summed moment error (0 when the moments are feasible).
+    Two artificial variables per moment, ``y_k+`` and ``y_k-`` >= 0 with columns ``+e_k``
+    and ``-e_k`` (so the residual may change sign on the way); the one matching the sign of
+    the start residual is basic at ``|r_k|``. Real variables start non-basic at their
+    (clipped) warm-start values, possibly interior. Bland's rule (lowest index enters and
+    leaves) prevents cycling. Returns the minimum of the summed moment error (0 when the
+    moments are feasible): the L1 distance to the achievable moments.
     """
     m, n = a.shape
-    nv = n + m
+    nv = n + 2 * m
     r = b - _matvec(a, x)
-    sigma = np.empty(m)
+    sigma = np.empty(nv)  # column sign of each artificial (n + k: +e_k, n + m + k: -e_k)
     for k in range(m):
-        sigma[k] = 1.0 if r[k] >= 0.0 else -1.0
+        sigma[n + k] = 1.0
+        sigma[n + m + k] = -1.0
     val = np.zeros(nv)
     val[:n] = x
-    for k in range(m):
-        val[n + k] = abs(r[k])
     basis = np.empty(m, dtype=np.int64)
-    for k in range(m):
-        basis[k] = n + k
     bmat = np.zeros((m, m))
     for k in range(m):
-        bmat[k, k] = sigma[k]
+        basis[k] = n + k if r[k] >= 0.0 else n + m + k
+        val[basis[k]] = abs(r[k])
+        bmat[k, k] = sigma[basis[k]]
     dtol = 1e-12
     for _ in range(_MAX_PHASE1_PIVOTS):
         cb = np.zeros(m)
@@ -281,8 +282,8 @@ def _phase1(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.
                 elif d > dtol and not at_lo:
                     enter, direction = j, -1.0
             else:
-                k = j - n
-                d = 1.0 - pi[k] * sigma[k]
+                k = (j - n) % m
+                d = 1.0 - pi[k] * sigma[j]
                 if d < -dtol:
                     enter, direction = j, 1.0
             if enter >= 0:
@@ -295,7 +296,7 @@ def _phase1(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.
                 col[k] = a[k, enter]
             own = hi[enter] - val[enter] if direction > 0.0 else val[enter] - lo[enter]
         else:
-            col[enter - n] = sigma[enter - n]
+            col[(enter - n) % m] = sigma[enter]
             own = np.inf
         w = solve_small(bmat, col)
         t = own
