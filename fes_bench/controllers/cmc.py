@@ -133,7 +133,8 @@ def window_state(q: np.ndarray, qd: np.ndarray, rows: np.ndarray, rd: np.ndarray
 
 # ----------------------------------------------------------------------------- window dynamics
 @_jit
-def mtu_path(l0, v0, l1, v1, window, n, lmt, vmt):  # pragma: no cover - compiled
+def mtu_path(l0: np.ndarray, v0: np.ndarray, l1: np.ndarray, v1: np.ndarray, window: float, n: int,
+             lmt: np.ndarray, vmt: np.ndarray) -> None:
     """MTU lengths (m) and speeds (m/s) at the ends of the ``n`` sub-steps of the window.
 
     Cubic Hermite interpolation in time between the exact geometry at both ends of the window
@@ -151,7 +152,8 @@ def mtu_path(l0, v0, l1, v1, window, n, lmt, vmt):  # pragma: no cover - compile
 
 
 @_jit
-def _muscle_window(kind, p, a, lf, lmt, vmt, u, h):  # pragma: no cover - compiled
+def _muscle_window(kind: int, p: np.ndarray, a: float, lf: float, lmt: np.ndarray, vmt: np.ndarray, u: float,
+                   h: float) -> float:
     """Tendon force (N) of one muscle after ``len(lmt)`` steps of ``h`` s with ``u`` held."""
     n = lmt.shape[0]
     for j in range(n):
@@ -161,7 +163,8 @@ def _muscle_window(kind, p, a, lf, lmt, vmt, u, h):  # pragma: no cover - compil
 
 
 @_jit
-def window_forces(kind, params, a0, lf0, lmt, vmt, u, h, out):  # pragma: no cover - compiled
+def window_forces(kind: int, params: np.ndarray, a0: np.ndarray, lf0: np.ndarray, lmt: np.ndarray, vmt: np.ndarray,
+                  u: np.ndarray, h: float, out: np.ndarray) -> None:
     """Every muscle's tendon force at the end of the window, excitation ``u[i]`` held.
 
     ``lmt``, ``vmt`` (n_steps, n_muscles): MTU length (m) and lengthening speed (m/s) at the
@@ -173,8 +176,10 @@ def window_forces(kind, params, a0, lf0, lmt, vmt, u, h, out):  # pragma: no cov
 
 
 @_jit
-def window_excitations(kind, params, a0, lf0, lmt, vmt, h, target, u_lo, u_hi, f_lo, f_hi, u_start,
-                       tol, max_iter, u_out, f_out):  # pragma: no cover - compiled
+def window_excitations(kind: int, params: np.ndarray, a0: np.ndarray, lf0: np.ndarray, lmt: np.ndarray,
+                       vmt: np.ndarray, h: float, target: np.ndarray, u_lo: np.ndarray, u_hi: np.ndarray,
+                       f_lo: np.ndarray, f_hi: np.ndarray, u_start: np.ndarray, tol: float, max_iter: int,
+                       u_out: np.ndarray, f_out: np.ndarray) -> float:
     """Excitations whose window force is ``target`` (N), by the Illinois method per muscle.
 
     ``[u_lo, u_hi]`` brackets the root (forces ``f_lo``, ``f_hi`` there; the window force grows
@@ -219,7 +224,7 @@ def window_excitations(kind, params, a0, lf0, lmt, vmt, h, target, u_lo, u_hi, f
 
 # ----------------------------------------------------------------------------- static optimisation
 @_jit
-def reachable(A, b, lo, hi, margin):  # pragma: no cover - compiled
+def reachable(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: float) -> bool:
     """Whether ``A x = b`` has a solution with ``lo <= x <= hi`` (``A`` has 1 or 2 rows).
 
     ``{A x}`` over the box is a zonotope with centre ``c = A (lo + hi)/2`` and generators
@@ -254,7 +259,8 @@ def reachable(A, b, lo, hi, margin):  # pragma: no cover - compiled
 
 
 @_jit
-def _dual(A, b, w, lo, hi, lam, x):  # pragma: no cover - compiled
+def _dual(A: np.ndarray, b: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray, lam: np.ndarray,
+          x: np.ndarray) -> float:
     """Dual function ``min_box sum w x^2 - lam.(A x - b)``; fills its minimiser ``x``."""
     z = A.T @ lam
     val = lam @ b
@@ -265,7 +271,8 @@ def _dual(A, b, w, lo, hi, lam, x):  # pragma: no cover - compiled
 
 
 @_jit
-def least_squares_qp(A, b, w, lo, hi, tol, max_iter, x):  # pragma: no cover - compiled
+def least_squares_qp(A: np.ndarray, b: np.ndarray, w: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float,
+                     max_iter: int, x: np.ndarray) -> int:
     """``min sum w_i x_i^2`` s.t. ``A x = b``, ``lo <= x <= hi``; the solution goes in ``x``.
 
     Dual semismooth Newton: ``x(lam) = clip(A^T lam / 2w, lo, hi)`` and the dual gradient is
@@ -308,9 +315,12 @@ REACHABLE, WITH_RESERVES, UNREACHABLE, QP_FAILED = 0, 1, 2, 3
 
 
 @_jit
-def solve_window(kind, params, a0, lf0, l0, v0, l1, v1, window, lmt, vmt, mass, generalized, R, rows, qdd_star,
-                 u_lo, u_hi, reserve_optimal_force, reserve_weight, use_reserves, min_force_range, exact_forces,
-                 force_tol, u, reserve, forces):  # pragma: no cover - compiled
+def solve_window(kind: int, params: np.ndarray, a0: np.ndarray, lf0: np.ndarray, l0: np.ndarray, v0: np.ndarray,
+                 l1: np.ndarray, v1: np.ndarray, window: float, lmt: np.ndarray, vmt: np.ndarray, mass: np.ndarray,
+                 generalized: np.ndarray, R: np.ndarray, rows: np.ndarray, qdd_star: np.ndarray, u_lo: np.ndarray,
+                 u_hi: np.ndarray, reserve_optimal_force: float, reserve_weight: float, use_reserves: bool,
+                 min_force_range: float, exact_forces: bool, force_tol: float, u: np.ndarray, reserve: np.ndarray,
+                 forces: np.ndarray) -> tuple[int, int, float]:
     """Steps 2-5 of the module docstring for one window.
 
     Inputs: the muscle state ``a0``, ``lf0``; MTU lengths/speeds at both ends of the window;
@@ -488,6 +498,8 @@ class CMCModel:
         if unknown:
             raise ValueError(f"controller 'cmc': joints {unknown} are not free in the nominal model; free: {self.free}")
         self.joints = tuple(context.joints)
+        if not 1 <= len(self.joints) <= 2:
+            raise ValueError(f"controller 'cmc': tracks 1 or 2 joints (the feasibility test is planar), got {self.joints}")
         self.rows = np.array([self.free.index(j) for j in self.joints], dtype=np.int64)
         self.geometry = MomentArms(spec)
         self.full_q = np.array([float(spec.locked_joints.get(j, 0.0)) for j in ARM26_JOINTS])
