@@ -9,8 +9,9 @@ Every ``cmc_time_window`` T (OpenSim's default 0.010 s) starting at ``t``:
 
 2. Window kinematics (``CMCActuatorSubsystem``): over the window the coordinates follow the
    reference shifted by the current error, ``q(t + s) = q(t) + q_ref(t + s) - q_ref(t)`` (the
-   same for speeds); the MTU lengths and speeds along that path drive each muscle's own
-   activation and fiber dynamics, integrated with the plant's scheme and step.
+   same for speeds); the MTU lengths and speeds along that path (exact geometry at both ends,
+   cubic Hermite in time between) drive each muscle's own activation and fiber dynamics,
+   integrated with the plant's scheme and step.
 3. Force bounds (``CMC::computeControls``): each muscle's tendon force at ``t + T`` for the
    excitation held at its lower and at its upper bound, ``F_lo`` and ``F_hi``. A muscle whose
    range is below ``min_force_range`` (1 N, OpenSim's "small force range") is held at its lower
@@ -32,13 +33,14 @@ Every ``cmc_time_window`` T (OpenSim's default 0.010 s) starting at ``t``:
    refined by a bracketed root solve so that the window dynamics, not their linearisation,
    deliver the force the optimisation chose (tolerance ``force_tolerance``, OpenSim's 4e-3 N).
 
-The excitations are held over the window. Differences from OpenSim: the objective is the
+The excitations are held over the window. Differences from OpenSim (docs/cmc.md): the objective is the
 sum of squared excitations (OpenSim's fast target weighs each actuator force by its
 isokinetic force at full activation, ~ squared end-of-window activation); the reference
 over the window is its second-order Taylor expansion from the sample (the controller sees
 the reference only at its samples; the acceleration at ``t + T`` is extrapolated linearly
 from the last two samples); the reserves are not applied to the plant (a muscle-driven
-arm has no torque actuators): their use is reported, per window, instead.
+arm has no torque actuators): their use is reported, per window, instead; OpenSim keeps them
+in every optimisation, here they enter only when the muscles cannot reach ``qdd*``.
 """
 
 from __future__ import annotations
