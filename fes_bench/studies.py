@@ -196,7 +196,6 @@ class Study:
     summary: SummarySpec
     unit: np.ndarray
     seeds: tuple[int, ...]
-    base_protocol: Any = None
 
     @property
     def runs(self) -> int:
@@ -347,8 +346,7 @@ def load_study(path: str | Path, sets: list[str] | None = None) -> Study:
         problems.add("perturb", f"protocol key {t} is set by two perturbations")
     if problems:
         raise ConfigError(source, problems.items)
-    for d in dims:
-        _check_extremes(d, controllers[0].tree, base_path, problems)
+    _check_extremes(tuple(dims), controllers[0].tree, base_path, problems)
     s = spec.sampling
     if s.method == "grid" and s.runs is not None and s.runs != grid_size(tuple(dims)):
         problems.add("sampling.runs", f"a grid of these levels has {grid_size(tuple(dims))} runs, got {s.runs} "
@@ -356,7 +354,7 @@ def load_study(path: str | Path, sets: list[str] | None = None) -> Study:
     if s.method == "sobol" and s.runs is not None and sobol_base_points(s.runs, len(dims)) is None:
         problems.add("sampling.runs", f"sobol needs runs = N (d + 2) with N a power of two >= 2; with d = {len(dims)} "
                                       f"parameters: {', '.join(map(str, sobol_run_counts(len(dims))))}, ...")
-    if spec.summary.worst > 0 and spec.summary.rank_by is not None and not spec.summary.rank_by.strip():
+    if spec.summary.rank_by is not None and not spec.summary.rank_by.strip():
         problems.add("summary.rank_by", "empty metric name")
     if problems:
         raise ConfigError(source, problems.items)
@@ -372,7 +370,6 @@ def load_study(path: str | Path, sets: list[str] | None = None) -> Study:
         summary=spec.summary,
         unit=unit,
         seeds=protocol_seeds(s.seed, unit.shape[0]),
-        base_protocol=base_protocol,
     )
 
 
@@ -474,18 +471,18 @@ def _dimensions(key: str, p: PerturbSpec, plain: Mapping[str, Any], sampling: Sa
     def number_default(path: tuple[str, ...], fallback: Any) -> Any:
         return _lookup(plain, path, fallback)
 
+    def is_number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
     def make(name: str, targets: list[tuple[str, ...]], defaults: list[Any]) -> Dimension | None:
-        if kind == "relative":
-            for t, dflt in zip(targets, defaults):
-                if not isinstance(dflt, (int, float)) or isinstance(dflt, bool) or dflt == 0 or not math.isfinite(dflt):
-                    problems.add(f"{where}.relative", f"{'.'.join(t)} has no nonzero numeric default "
-                                                      f"(it is {dflt!r}); use range: [low, high]")
-                    return None
-        if kind in ("relative", "range") and targets:
-            for t, dflt in zip(targets, defaults):
-                if dflt is not None and not isinstance(dflt, (int, float)) or isinstance(dflt, bool):
-                    problems.add(f"{where}.{kind}", f"{'.'.join(t)} is not a number (it is {dflt!r}); use values: [...]")
-                    return None
+        for t, dflt in zip(targets, defaults):
+            if kind == "relative" and not (is_number(dflt) and dflt != 0):
+                problems.add(f"{where}.relative", f"{'.'.join(t)} has no nonzero numeric default "
+                                                  f"(it is {dflt!r}); use range: [low, high]")
+                return None
+            if kind == "range" and dflt is not None and not is_number(dflt):
+                problems.add(f"{where}.range", f"{'.'.join(t)} is not a number (it is {dflt!r}); use values: [...]")
+                return None
         return Dimension(name=name, key=key, kind=kind, targets=tuple(targets),
                          defaults=tuple(float(d) for d in defaults) if kind == "relative" else (),
                          low=float(low), high=float(high), values=values, levels=levels)
@@ -567,22 +564,47 @@ def _lookup(tree: Any, path: tuple[str, ...], default: Any) -> Any:
     return node
 
 
-def _check_extremes(d: Dimension, tree: Mapping[str, Any], base_path: Path, problems: Problems) -> None:
-    """The protocol must be valid at both ends of a range and at every listed value."""
+def _candidates(d: Dimension) -> list[Any]:
+    return list(d.values) if d.kind == "values" else [d.low, d.high]
+
+
+def _check_extremes(dims: tuple[Dimension, ...], tree: Mapping[str, Any], base_path: Path, problems: Problems) -> None:
+    """The protocol must be valid at both ends of every range and at every listed value.
+
+    Checked a few protocols at a time (round r sets every parameter to its r-th candidate:
+    building a protocol builds its controller's design, tens of ms); a round that fails is
+    checked again one parameter at a time, so each problem is reported under its own key.
+    """
+    failed: list[tuple[str, str]] = []
+    for r in range(max(len(_candidates(d)) for d in dims)):
+        values = {d.name: _candidates(d)[min(r, len(_candidates(d)) - 1)] for d in dims}
+        failed = _protocol_problems(perturbed_tree(tree, dims, values), base_path)
+        if failed:
+            break
+    if not failed:
+        return
+    before = len(problems.items)
+    for d in dims:
+        for v in _candidates(d):
+            found = _protocol_problems(perturbed_tree(tree, (d,), {d.name: v}), base_path)
+            shown = f"{v * 100:+g} %" if d.kind == "relative" else repr(v)
+            for p, msg in found:
+                problems.add(f"perturb.{d.key}", f"at {shown}: {p}: {msg}")
+            if found:
+                break
+    if len(problems.items) == before:  # only a combination fails
+        problems.add("perturb", "the protocol is invalid with the parameters at these ends together: "
+                     + "; ".join(f"{p}: {m}" for p, m in failed))
+
+
+def _protocol_problems(tree: Mapping[str, Any], base_path: Path) -> list[tuple[str, str]]:
     from .config import protocol_from_tree
 
-    candidates = list(d.values) if d.kind == "values" else [d.low, d.high]
-    for v in candidates:
-        t = copy.deepcopy(dict(tree))
-        for path, value in d.assignments(v):
-            set_path(t, path, value)
-        try:
-            protocol_from_tree(t, source=str(base_path), base=base_path.parent)
-        except ConfigError as exc:
-            shown = f"{v * 100:+g} %" if d.kind == "relative" else repr(v)
-            for p, msg in exc.problems:
-                problems.add(f"perturb.{d.key}", f"at {shown}: {p}: {msg}")
-            return
+    try:
+        protocol_from_tree(dict(tree), source=str(base_path), base=base_path.parent)
+    except ConfigError as exc:
+        return list(exc.problems)
+    return []
 
 
 # ----------------------------------------------------------------------------- running

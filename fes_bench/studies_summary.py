@@ -212,13 +212,12 @@ def write_summary(study: "Study", table: pd.DataFrame, folder: str | Path) -> st
         if rank is not None and study.summary.worst and len(ok):
             hw = higher_is_worse(rank, study)
             worst = _worst(rows, rank, hw, study.summary.worst)
-            md += [f"Worst runs by `{rank}` ({'higher' if hw else 'lower'} is worse):", "",
-                   "| run | " + rank + " | parameters |", "|---|---|---|"]
-            for _, r in worst.iterrows():
-                params = ", ".join(f"{d.name} {format_param(study, d.name, r[f'param.{d.name}'])}"
-                                   for d in study.dimensions)
-                md.append(f"| [{r['run_id']}](worst/{r['run_id']}.yaml) | {_fmt(float(r[f'metric.{rank}']))} "
-                          f"| {params} |")
+            md += [f"Worst runs by `{rank}` ({'higher' if hw else 'lower'} is worse; relative changes in %):", "",
+                   "| | " + " | ".join(f"[{r}](worst/{r}.yaml)" for r in worst["run_id"]) + " |",
+                   "|---|" + "---|" * len(worst),
+                   f"| `{rank}` | " + " | ".join(_fmt(float(v)) for v in worst[f"metric.{rank}"]) + " |"]
+            md += [f"| `{d.name}` | " + " | ".join(format_param(study, d.name, v) for v in worst[f"param.{d.name}"])
+                   + " |" for d in study.dimensions]
             md.append("")
             _write_worst_protocols(study, list(worst["run_id"]), worst_dir)
         failed = rows[rows["status"] != STATUS_OK]
