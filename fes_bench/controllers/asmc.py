@@ -23,7 +23,7 @@ two-link model (``two_link``, eq. 2.1). ``S = diag(sat(s_i / Phi_i))`` replaces
   are given per joint name, so section 2.5's ``C = diag(3, 11)`` is
   ``{r_elbow_flex: 3, r_shoulder_elev: 11}`` (and ``diag(4, 40)`` elbow 4, shoulder 40).
 * Adaptation stops inside the boundary layer (``|s_i|`` replaced by
-  ``max(|s_i| - eps_i, 0)``, Slotine and Li 1991, sec. 7.4): with a boundary layer s does
+  ``max(|s_i| - Phi_i, 0)``, Slotine and Li 1991, sec. 7.4): with a boundary layer s does
   not reach zero, and adapting on ``|s|`` would drive every gain to its upper bound.
   ``dead_zone: false`` restores the literal law.
 * Proj is the projection onto the box ``[k_min, k_max]`` (and likewise for K_hat); the
@@ -48,7 +48,11 @@ Controllers (registered on import):
   normalised [-1, 1] virtual commands of other joint-kind controllers).
 * ``"asmc"``: the full chain of section 2.4.2 to six muscle excitations: ASMC moments,
   GRG force distribution (``grg``), backstepping levels 2-3 (``backstepping``) with the
-  controller's own nominal Thelen muscles. Observes the full state.
+  controller's own nominal Thelen muscles. Observes the full state. When the GRG reports
+  the moments infeasible the adaptive gains are held for that sample (anti-windup, not in
+  the text: k_hat would otherwise grow on an error the muscles cannot remove). One sample
+  runs as a single compiled call (``chain_kernel``) of the same kernels as ``asmc_step``,
+  ``ForceDistribution.solve`` and ``BacksteppingLaw.step``.
 """
 
 from __future__ import annotations
@@ -64,7 +68,7 @@ from muscles import Thelen2003Properties
 from muscles._jit import kernel
 
 from . import two_link
-from .backstepping import BacksteppingLaw, BacksteppingOutput, BacksteppingState, backstepping_kernel, isometric_force_range
+from .backstepping import BacksteppingLaw, BacksteppingState, backstepping_kernel, isometric_force_range
 from .base import (
     OBSERVES_FULL_STATE,
     Controller,

@@ -32,7 +32,9 @@ Readings of the text (equation numbers of the dissertation):
   ``V_3 = 1/2 sum (s_j/eps_s,j)^2 + 1/2 sum (e_l/eps_l)^2 + 1/2 sum (e_a/eps_a)^2``, which is
   dimensionless and fixes the cross-term gains: ``sigma = g_n' (s / eps_s^2)``, the factor
   ``eps_l^2`` in level 2 and ``(eps_a/eps_l)^2`` in level 3. ``cross_coupling`` scales both
-  (1: the Lyapunov design, 0: decoupled loops).
+  (1: the Lyapunov design; 0, the default: decoupled loops, since on a muscle-driven arm the
+  cross terms feed s back through the muscle lag at high gain and drive the excitations
+  bang-bang, see docs/asmc.md).
 * The level-3 law printed as ``u = T_act (a + z)`` is dimensionally wrong: the inverse of
   ``da/dt = (u - a)/T`` is ``u = a + T z``, with T the activation or deactivation time
   constant as z > 0 or not (OpenSim's activation-dependent T for the OpenSim form).

@@ -30,7 +30,7 @@ from fes_bench.controllers.asmc import (
     saturation,
     sliding_variable,
 )
-from fes_bench.controllers.backstepping import BacksteppingState
+from fes_bench.controllers.backstepping import BacksteppingState, isometric_force_range
 from fes_bench.controllers.base import CONTROLLERS, OBSERVES_FULL_STATE, ControllerContext, Observation, \
     ReferenceSample
 
@@ -224,7 +224,6 @@ def test_chain_step_equals_the_composed_pure_functions() -> None:
         lmt, arms = geometry(obs.q_all)
         a = arms.T.copy()
         lo, hi = np.empty(6), np.empty(6)
-        from fes_bench.controllers.backstepping import isometric_force_range
         isometric_force_range(controller.law.muscles.params, obs.fiber_length, lo, hi)
         grg = controller.distribution.solve(a, out.u, f_prev, f_prev, np.maximum(lo, 0.0),
                                             np.maximum(np.minimum(hi, controller.distribution.f_max), lo))

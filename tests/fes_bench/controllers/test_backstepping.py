@@ -19,7 +19,6 @@ from fes_bench.controllers import backstepping as bs
 from muscles import Thelen2003Muscle, Thelen2003Properties
 from muscles import thelen2003 as th
 from muscles.activation import activation_derivative
-from muscles.base import O_FAL, O_FPE, O_PENNATION
 
 DEG = math.pi / 180.0
 PROPS = [Thelen2003Properties(name=m, **dict(default_spec().muscle_properties[m])) for m in ARM26_MUSCLES]
