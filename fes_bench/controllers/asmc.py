@@ -549,18 +549,23 @@ class _TwoLinkAsmc(Controller):
         self._g = g
         return out
 
-    def _asmc_internals(self) -> dict[str, float]:
-        out: dict[str, float] = {}
+    def internal_names(self) -> tuple[str, ...]:
+        """``s.<joint>``, ``tau.<joint>`` (N m), ``k_hat.<joint>``, ``big_k_hat.<joint>.<joint>``,
+        ``fallback`` (1 when eq. 2.10 had no consistent solution), model order."""
+        j = self.model_joints
+        return (
+            *(f"s.{a}" for a in j), *(f"tau.{a}" for a in j), *(f"k_hat.{a}" for a in j),
+            *(f"big_k_hat.{a}.{b}" for a in j for b in j), "fallback",
+        )
+
+    def internal_values(self) -> np.ndarray:
         if self._last is None:
-            return out
-        for k, joint in enumerate(self.model_joints):
-            out[f"s.{joint}"] = float(self._last.s[k])
-            out[f"tau.{joint}"] = float(self._last.u[k])
-            out[f"k_hat.{joint}"] = float(self.asmc_state.k_hat[k])
-            for kk, other in enumerate(self.model_joints):
-                out[f"big_k_hat.{joint}.{other}"] = float(self.asmc_state.big_k_hat[k, kk])
-        out["fallback"] = float(self._last.fallback)
-        return out
+            return np.full(len(self.internal_names()), np.nan)
+        st = self.asmc_state
+        return np.concatenate((self._last.s, self._last.u, st.k_hat, st.big_k_hat.ravel(), (float(self._last.fallback),)))
+
+    def internals(self) -> Mapping[str, float]:
+        return dict(zip(self.internal_names(), self.internal_values().tolist()))
 
 
 @register_controller
@@ -589,10 +594,6 @@ class AsmcTorqueController(_TwoLinkAsmc):
         command = np.zeros(len(self.context.joints))
         command[self._ref_index] = self._last.u
         return command
-
-    def internals(self) -> Mapping[str, float]:
-        return self._asmc_internals()
-
 
 def _arm26_muscle_properties(names: Sequence[str]) -> list[Thelen2003Properties]:
     from importlib.resources import files
@@ -741,16 +742,22 @@ class AsmcController(_TwoLinkAsmc):
         self._last_bs = bs_out
         return bs_out[:, 0].copy()
 
-    def internals(self) -> Mapping[str, float]:
-        out = self._asmc_internals()
-        if self._last_bs is not None:
-            out["grg.iterations"] = float(self._grg_iterations[-1])
-            out["grg.status"] = float(self._last_status)
-            for k, m in enumerate(self.context.muscles):
-                out[f"force_d.{m}"] = float(self.f_prev[k])
-                out[f"activation_d.{m}"] = float(self._last_bs[k, 1])
-                out[f"fiber_length_d.{m}"] = float(self._last_bs[k, 2])
-        return out
+    def internal_names(self) -> tuple[str, ...]:
+        """The ASMC's, then ``grg.iterations``, ``grg.status`` (index into ``grg.STATUS_NAMES``),
+        ``force_d.<muscle>`` (N), ``activation_d.<muscle>``, ``fiber_length_d.<muscle>`` (m)."""
+        m = self.context.muscles
+        return (
+            *super().internal_names(), "grg.iterations", "grg.status",
+            *(f"force_d.{a}" for a in m), *(f"activation_d.{a}" for a in m), *(f"fiber_length_d.{a}" for a in m),
+        )
+
+    def internal_values(self) -> np.ndarray:
+        if self._last_bs is None:
+            return np.full(len(self.internal_names()), np.nan)
+        return np.concatenate((
+            super().internal_values(), (float(self._grg_iterations[-1]), float(self._last_status)),
+            self.f_prev, self._last_bs[:, 1], self._last_bs[:, 2],
+        ))
 
     def metrics(self) -> Mapping[str, Any]:
         its = np.asarray(self._grg_iterations, dtype=float)

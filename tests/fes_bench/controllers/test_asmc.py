@@ -252,3 +252,27 @@ def test_chain_tracks_on_the_muscle_arm_with_an_accurate_model() -> None:
     assert np.all((u >= 0.0) & (u <= 1.0))
     internals = controller.internals()
     assert {"s.r_elbow_flex", "tau.r_shoulder_elev", "grg.iterations", "force_d.BRA"} <= set(internals)
+
+
+def test_internals_are_a_fixed_vector() -> None:
+    # The runner asks for the names once and the values every sample.
+    controller = AsmcController(CHAIN_PARAMS, muscle_context())
+    plant = MuscleArmPlant(feasible_reference(0.0).r)
+    obs, ref = plant.observation(0.0, np.zeros(6)), feasible_reference(0.0)
+    controller.reset(obs, ref)
+    names = controller.internal_names()
+    assert len(names) == 11 + 2 + 3 * 6 and np.all(np.isnan(controller.internal_values()))
+    controller.compute(obs, ref)
+    assert controller.internal_names() == names
+    values = dict(zip(names, controller.internal_values()))
+    assert values["tau.r_elbow_flex"] == controller._last.u[1]
+    assert values["force_d.BRA"] == controller.f_prev[ARM26_MUSCLES.index("BRA")]
+    assert controller.internals() == pytest.approx(values)
+
+
+def test_nominal_muscles_default_to_the_arm26_osim() -> None:
+    ctx = muscle_context()
+    extras = {k: v for k, v in ctx.extras.items() if k != "muscle_properties"}
+    bare = AsmcController({}, ControllerContext(joints=ctx.joints, muscles=ctx.muscles, sample_time=1e-3,
+                                                extras=extras))
+    np.testing.assert_array_equal(bare.law.muscles.params, AsmcController({}, ctx).law.muscles.params)
