@@ -8,6 +8,6 @@ from .base import (
     ReferenceSample,
     register_controller,
 )
-from . import cmc, none, open_loop, pid, predictor  # noqa: F401  (registration)
+from . import asmc, cmc, none, open_loop, pid, predictor  # noqa: F401  (registration)
 
 __all__ = ["CONTROLLERS", "Controller", "ControllerContext", "Observation", "ReferenceSample", "register_controller"]
