@@ -40,10 +40,20 @@ def to_radians(value: float, units: str) -> float:
 # ----------------------------------------------------------------------------- model
 @dataclass(frozen=True)
 class BodyOverride:
-    """Per-body parameter overrides: ``mass`` (kg) and/or ``inertia_scale`` (factor)."""
+    """Per-body parameter overrides (body frame, about the centre of mass).
+
+    Attributes:
+        mass: kg (the inertia is not rescaled by a mass change; use ``inertia_scale``).
+        inertia_scale: factor on the inertia tensor.
+        mass_center: centre of mass (x, y, z) in the body frame, m.
+        inertia: (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) about the centre of mass, kg m^2 (replaces it;
+            ``inertia_scale`` then multiplies it).
+    """
 
     mass: float | None = None
     inertia_scale: float | None = None
+    mass_center: tuple[float, float, float] | None = None
+    inertia: tuple[float, float, float, float, float, float] | None = None
 
     def validate(self) -> list[tuple[str, str]]:
         out = []
@@ -51,6 +61,8 @@ class BodyOverride:
             out.append(("mass", "must be > 0 kg"))
         if self.inertia_scale is not None and self.inertia_scale <= 0:
             out.append(("inertia_scale", "must be > 0"))
+        if self.inertia is not None and min(self.inertia[:3]) <= 0:
+            out.append(("inertia", "principal moments (first three) must be > 0"))
         return out
 
 

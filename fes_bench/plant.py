@@ -28,6 +28,10 @@ def arm_spec(model: ModelConfig, locked_angles: Mapping[str, float], motors: boo
             changes["mass"] = b.mass
         if b.inertia_scale is not None:
             changes["inertia_scale"] = b.inertia_scale
+        if b.mass_center is not None:
+            changes["mass_center"] = list(b.mass_center)
+        if b.inertia is not None:
+            changes["inertia"] = list(b.inertia)
         bodies[name] = changes
     return default_spec().with_overrides(
         muscles={m: dict(p) for m, p in model.muscles.items()},
