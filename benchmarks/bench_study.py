@@ -1,10 +1,12 @@
 """Wall time of ``protocols/study_predictor_elbow.yaml`` (200 runs of 5 s) and executor parity.
 
 Runs ``fes-bench study`` as a user would (a fresh process, the local executor on all cores),
-reports the wall time of the whole command and of its phases, then runs the same study on a
-Dask ``LocalCluster`` and checks that both ``runs.parquet`` tables hold the same rows (every
-column but the wall time and worker name). The machine's load average is printed before and
-after: the figure means something only on an idle machine.
+reports the wall time of the whole command, the CPU time it used (the command and its
+workers, from ``getrusage``: on a shared machine the wall time also counts the other users'
+load; the CPU time does not) and the runs' own CPU time, then runs the same study on a Dask
+``LocalCluster`` and checks that both ``runs.parquet`` tables hold the same rows (every
+column but the timing and worker columns). The load average is printed before and after: the
+wall figure means something only on an idle machine.
 
     python benchmarks/bench_study.py [--study S.yaml] [--out DIR] [--skip-dask] [--set K=V ...]
 
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -30,17 +33,23 @@ def load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def run_cli(study: Path, out: Path, executor: str, sets: list[str]) -> float:
+def children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def run_cli(study: Path, out: Path, executor: str, sets: list[str]) -> tuple[float, float]:
+    """(wall s, CPU s of the command and every process it waited for)."""
     cmd = [sys.executable, "-m", "fes_bench.cli", "study", str(study), "--out", str(out), "--executor", executor]
     for s in sets:
         cmd += ["--set", s]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), children_cpu()
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, children_cpu() - c0
     if proc.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
     print(proc.stdout.rstrip())
-    return wall
+    return wall, cpu
 
 
 def main() -> int:
@@ -59,14 +68,20 @@ def main() -> int:
     for sub in ("local", "dask"):
         shutil.rmtree(root / sub, ignore_errors=True)
     print(f"cores: {os.cpu_count()}, load average before: {load()}")
-    wall = run_cli(args.study, root / "local", "local", args.set)
+    wall, cpu = run_cli(args.study, root / "local", "local", args.set)
     table = pd.read_parquet(root / "local" / "runs.parquet")
-    busy = table["wall_time_s"].sum()
-    print(f"local: {len(table)} runs in {wall:.1f} s wall (command start to exit); "
-          f"{busy:.1f} s of runs inside the workers ({busy / len(table):.3f} s per run), "
-          f"bar {BAR_S:g} s: {'met' if wall <= BAR_S else 'NOT met'}; load average after: {load()}")
+    runs_cpu, runs_wall = table["cpu_time_s"].sum(), table["wall_time_s"].sum()
+    cores = os.cpu_count() or 1
+    print(f"local: {len(table)} runs in {wall:.1f} s wall (command start to exit), bar {BAR_S:g} s: "
+          f"{'met' if wall <= BAR_S else 'NOT met'}; load average after: {load()}")
+    print(f"  CPU: {cpu:.1f} s for the command and its workers (>= {cpu / cores:.1f} s wall on {cores} idle cores); "
+          f"the runs themselves {runs_cpu:.1f} s CPU ({runs_cpu / len(table):.3f} s per run; "
+          f"{runs_wall / len(table):.3f} s wall per run)")
+    for name, group in table.groupby(table.filter(like="muscle_model").iloc[:, 0] if
+                                     table.filter(like="muscle_model").shape[1] else table["controller"]):
+        print(f"  {name}: {len(group)} runs, {group['cpu_time_s'].mean():.3f} s CPU per run")
     if not args.skip_dask:
-        wall_dask = run_cli(args.study, root / "dask", "dask", args.set)
+        wall_dask, _ = run_cli(args.study, root / "dask", "dask", args.set)
         other = pd.read_parquet(root / "dask" / "runs.parquet")
 
         def rows(t: pd.DataFrame) -> pd.DataFrame:

@@ -31,9 +31,9 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 #: Columns of every row, in order (then ``param.*``, then ``metric.*``).
 ROW_COLUMNS = ("run_id", "sample", "controller", "controller_name", "status", "error", "seed", "study_seed",
-               "wall_time_s", "worker")
+               "wall_time_s", "cpu_time_s", "worker")
 #: Columns that depend on where and how fast a run ran (not on its seed and parameters).
-VOLATILE_COLUMNS = ("wall_time_s", "worker")
+VOLATILE_COLUMNS = ("wall_time_s", "cpu_time_s", "worker")
 STATUS_OK = "ok"
 STATUS_DIVERGED = "diverged"
 STATUS_ERROR = "error"
@@ -94,7 +94,8 @@ def _base_row(task: RunTask) -> dict[str, Any]:
     row: dict[str, Any] = {
         "run_id": task.run_id, "sample": task.sample, "controller": task.controller,
         "controller_name": task.controller_name, "status": STATUS_ERROR, "error": None, "seed": task.seed,
-        "study_seed": task.study_seed, "wall_time_s": math.nan, "worker": _worker_name(),
+        "study_seed": task.study_seed, "wall_time_s": math.nan, "cpu_time_s": math.nan,
+        "worker": _worker_name(),
     }
     row.update({f"param.{k}": v for k, v in task.params.items()})
     return row
@@ -115,7 +116,7 @@ def run_task(task: RunTask) -> dict[str, Any]:
     from .runner import run_protocol
     from .schema import ConfigError
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row = _base_row(task)
     try:
         protocol = protocol_from_tree(dict(task.tree), source=f"{task.source} [run {task.run_id}]",
@@ -130,6 +131,7 @@ def run_task(task: RunTask) -> dict[str, Any]:
     except Exception as exc:  # noqa: BLE001 - a failing run is a result, the study goes on
         row["status"], row["error"] = STATUS_ERROR, f"{type(exc).__name__}: {exc}"
     row["wall_time_s"] = time.perf_counter() - t0
+    row["cpu_time_s"] = time.process_time() - c0
     return row
 
 

@@ -27,7 +27,7 @@ _PART = re.compile(r"^part-(\d{6})\.parquet$")
 _FIXED_TYPES = {
     "run_id": pa.string(), "sample": pa.int64(), "controller": pa.string(), "controller_name": pa.string(),
     "status": pa.string(), "error": pa.string(), "seed": pa.int64(), "study_seed": pa.int64(),
-    "wall_time_s": pa.float64(), "worker": pa.string(),
+    "wall_time_s": pa.float64(), "cpu_time_s": pa.float64(), "worker": pa.string(),
 }
 
 

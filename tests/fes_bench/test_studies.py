@@ -234,7 +234,7 @@ def test_flatten_metrics():
 def test_store_keeps_every_column_readable_and_ignores_cut_writes(tmp_path):
     store = RunStore(tmp_path, {"p": "float64"})
     base = {"sample": 0, "controller": "c", "controller_name": "pid", "seed": 1, "study_seed": 0,
-            "wall_time_s": 0.1, "worker": "w", "param.p": 0.5}
+            "wall_time_s": 0.1, "cpu_time_s": 0.1, "worker": "w", "param.p": 0.5}
     store.append([{**base, "run_id": "0000-c", "status": "diverged", "error": "boom"}])
     store.append([{**base, "run_id": "0001-c", "status": "ok", "error": None, "metric.a": 1.0}])
     store.append([{**base, "run_id": "0002-c", "status": "ok", "error": None, "metric.a": 2.0, "metric.b": 3.0}])
