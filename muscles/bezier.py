@@ -11,11 +11,20 @@ points per coordinate. To evaluate y at x: find the segment whose x-range holds 
 ``x(u) = x`` for u (Newton on the quintic, safeguarded by bisection since x(u) is monotone
 on a corner segment; polished to ``|x(u) - x| <= 100 eps`` like OpenSim's ``calcU``), then
 evaluate ``y(u)`` and ``dy/dx = y'(u) / x'(u)``. OpenSim seeds that Newton iteration from a
-cubic-spline fit of u(x); the converged u, and so y, agree to round-off either way.
+cubic-spline fit of u(x); here each segment packs a piecewise-cubic (Hermite) fit of u(x)
+on 8 cells, within 0.03 of u, from which Newton needs 2-4 steps. The converged u, and so y,
+agree to round-off with any seed. The kernels evaluate x(u), y(u) and their slopes from
+power-basis coefficients packed with each segment (Horner's rule, exact to round-off: more
+accurate than OpenSim's expanded Bernstein forms, which ``bezier_derivative_u`` keeps).
+
+Solvers that evaluate curves at a converging sequence of x use ``curve_value_and_derivative_near``
+(the u solve started from the previous solution) or ``curve_newton_step`` (one Newton step of
+the u solve per call, so that u converges along with the solver's own unknown).
 
 The curves live in flat float arrays (``SmoothSegmentedFunction.packed``) so that the
 compiled muscle kernels can evaluate them from a muscle's parameter row: at offset ``o``,
-``[n, x0, x1, y0, y1, dydx0, dydx1]`` then, per segment, 6 x then 6 y control points.
+``[n, x0, x1, y0, y1, dydx0, dydx1]`` then, per segment (``SEGMENT`` floats), 6 x and 6 y
+control points, 6 power-basis coefficients of x(u) and of y(u), and the guess of u(x).
 """
 
 from __future__ import annotations
@@ -35,11 +44,19 @@ U_TOLERANCE = EPS * 1e2
 _MAX_U_ITERATIONS = 60
 
 HEADER = 7  # n, x0, x1, y0, y1, dydx0, dydx1
+#: Cells of the piecewise-cubic first guess of u(x) packed with each segment.
+U_GUESS_CELLS = 8
+# A packed segment: 6 x and 6 y control points, the power-basis coefficients of x(u) and
+# y(u), then the guess of u(x) (scale, and (u, du/ds) at U_GUESS_CELLS + 1 knots).
+_X_POWER = 12
+_Y_POWER = 18
+_U_GUESS = 24
+SEGMENT = _U_GUESS + 1 + 2 * (U_GUESS_CELLS + 1)  # floats per packed segment
 
 
 def packed_size(n_segments: int) -> int:
     """Number of floats a curve of ``n_segments`` segments takes when packed."""
-    return HEADER + 12 * n_segments
+    return HEADER + SEGMENT * n_segments
 
 
 # --------------------------------------------------------------------------- Bezier
@@ -110,40 +127,83 @@ def bezier_derivative_u(u: float, c: np.ndarray, o: int, order: int) -> float:
 
 
 @kernel
+def _power_point(u: float, c: np.ndarray, ox: int) -> tuple[float, float, float, float]:
+    """(x, dx/du, y, dy/du) at u of the packed segment at ``ox``, from its power-basis form."""
+    a = ox + _X_POWER
+    b = ox + _Y_POWER
+    x = c[a] + u * (c[a + 1] + u * (c[a + 2] + u * (c[a + 3] + u * (c[a + 4] + u * c[a + 5]))))
+    dx = c[a + 1] + u * (2.0 * c[a + 2] + u * (3.0 * c[a + 3] + u * (4.0 * c[a + 4] + u * (5.0 * c[a + 5]))))
+    y = c[b] + u * (c[b + 1] + u * (c[b + 2] + u * (c[b + 3] + u * (c[b + 4] + u * c[b + 5]))))
+    dy = c[b + 1] + u * (2.0 * c[b + 2] + u * (3.0 * c[b + 3] + u * (4.0 * c[b + 4] + u * (5.0 * c[b + 5]))))
+    return x, dx, y, dy
+
+
+@kernel
+def _power_x(u: float, c: np.ndarray, ox: int) -> tuple[float, float]:
+    """(x, dx/du) at u of the packed segment at ``ox``."""
+    a = ox + _X_POWER
+    x = c[a] + u * (c[a + 1] + u * (c[a + 2] + u * (c[a + 3] + u * (c[a + 4] + u * c[a + 5]))))
+    dx = c[a + 1] + u * (2.0 * c[a + 2] + u * (3.0 * c[a + 3] + u * (4.0 * c[a + 4] + u * (5.0 * c[a + 5]))))
+    return x, dx
+
+
+@kernel
+def _power_d2(u: float, c: np.ndarray, a: int) -> float:
+    """d2/du2 of the power-basis quintic at ``a``."""
+    return 2.0 * c[a + 2] + u * (6.0 * c[a + 3] + u * (12.0 * c[a + 4] + u * (20.0 * c[a + 5])))
+
+
+@kernel
 def _segment(c: np.ndarray, o: int, x: float) -> int:
     """Index of the segment whose x-range holds ``x`` (OpenSim ``calcIndex``), -1 if none."""
     n = int(c[o])
     for i in range(n):
-        base = o + HEADER + 12 * i
+        base = o + HEADER + SEGMENT * i
         if c[base] <= x < c[base + 5]:
             return i
-    if x == c[o + HEADER + 12 * (n - 1) + 5]:
+    if x == c[o + HEADER + SEGMENT * (n - 1) + 5]:
         return n - 1
     return -1
 
 
 @kernel
-def _solve_u(c: np.ndarray, ox: int, x: float) -> float:
-    """u in [0, 1] with x(u) = x on the segment whose x control points start at ``ox``.
+def _on_segment(c: np.ndarray, o: int, i: int, x: float) -> bool:
+    """True if segment ``i`` (>= 0) is the one ``_segment`` finds for ``x``."""
+    ox = o + HEADER + SEGMENT * i
+    return c[ox] <= x < c[ox + 5] or (x == c[ox + 5] and i == int(c[o]) - 1)
 
-    Newton from the chord guess, kept inside a bisection bracket (x(u) increases on a
-    corner segment); stops at ``|x(u) - x| <= U_TOLERANCE`` as OpenSim's ``calcU``.
+
+@kernel
+def _u_guess(c: np.ndarray, ox: int, x: float) -> float:
+    """First guess of u(x) on the segment at ``ox``: its packed piecewise-cubic fit."""
+    g = ox + _U_GUESS
+    t = (x - c[ox]) * c[g]
+    k = min(max(int(t), 0), U_GUESS_CELLS - 1)
+    s = t - k
+    q = g + 1 + 2 * k
+    u0, m0, u1, m1 = c[q], c[q + 1], c[q + 2], c[q + 3]
+    return u0 + s * (m0 + s * ((3.0 * (u1 - u0) - 2.0 * m0 - m1) + s * (2.0 * (u0 - u1) + m0 + m1)))
+
+
+@kernel
+def _polish_u(c: np.ndarray, ox: int, x: float, u: float) -> float:
+    """u in [0, 1] with x(u) = x on the segment at ``ox``, by Newton's method from ``u``.
+
+    Kept inside a bisection bracket (x(u) increases on a corner segment); stops at
+    ``|x(u) - x| <= U_TOLERANCE`` as OpenSim's ``calcU``.
     """
-    xa = c[ox]
-    xb = c[ox + 5]
     lo = 0.0
     hi = 1.0
-    u = (x - xa) / (xb - xa) if xb > xa else 0.0
     u = min(max(u, 0.0), 1.0)
     for _ in range(_MAX_U_ITERATIONS):
-        f = bezier_derivative_u(u, c, ox, 0) - x
+        xu, df = _power_x(u, c, ox)
+        f = xu - x
         if abs(f) <= U_TOLERANCE:
             break
         if f > 0.0:
             hi = u
         else:
             lo = u
-        df = bezier_derivative_u(u, c, ox, 1)
         un = u - f / df if df > 0.0 else -1.0
         if not lo < un < hi:
             un = 0.5 * (lo + hi)
@@ -151,6 +211,12 @@ def _solve_u(c: np.ndarray, ox: int, x: float) -> float:
             break
         u = un
     return u
+
+
+@kernel
+def _solve_u(c: np.ndarray, ox: int, x: float) -> float:
+    """u in [0, 1] with x(u) = x on the segment at ``ox``, from the packed guess."""
+    return _polish_u(c, ox, x, _u_guess(c, ox, x))
 
 
 @kernel
@@ -167,19 +233,15 @@ def curve_derivative(c: np.ndarray, o: int, x: float, order: int) -> float:
     i = _segment(c, o, x)
     if i < 0:
         return math.nan
-    ox = o + HEADER + 12 * i
-    oy = ox + 6
+    ox = o + HEADER + SEGMENT * i
     u = _solve_u(c, ox, x)
+    _, dxdu, y, dydu = _power_point(u, c, ox)
     if order == 0:
-        return bezier_derivative_u(u, c, oy, 0)
-    dxdu = bezier_derivative_u(u, c, ox, 1)
-    dydu = bezier_derivative_u(u, c, oy, 1)
+        return y
     if order == 1:
         return dydu / dxdu
-    d2xdu2 = bezier_derivative_u(u, c, ox, 2)
-    d2ydu2 = bezier_derivative_u(u, c, oy, 2)
     t1 = 1.0 / dxdu
-    return (d2ydu2 * t1 - dydu / (dxdu * dxdu) * d2xdu2) * t1
+    return (_power_d2(u, c, ox + _Y_POWER) * t1 - dydu / (dxdu * dxdu) * _power_d2(u, c, ox + _X_POWER)) * t1
 
 
 @kernel
@@ -198,11 +260,68 @@ def curve_value_and_derivative(c: np.ndarray, o: int, x: float) -> tuple[float, 
     i = _segment(c, o, x)
     if i < 0:
         return math.nan, math.nan
-    ox = o + HEADER + 12 * i
-    oy = ox + 6
-    u = _solve_u(c, ox, x)
-    y = bezier_derivative_u(u, c, oy, 0)
-    return y, bezier_derivative_u(u, c, oy, 1) / bezier_derivative_u(u, c, ox, 1)
+    ox = o + HEADER + SEGMENT * i
+    _, dxdu, y, dydu = _power_point(_solve_u(c, ox, x), c, ox)
+    return y, dydu / dxdu
+
+
+@kernel
+def curve_value_and_derivative_near(
+    c: np.ndarray, o: int, x: float, seg: int, x_near: float, u_near: float, dxdu_near: float
+) -> tuple[float, float, int, float, float]:
+    """(y, dy/dx, segment, u, dx/du) at x, the u solve started from a nearby solution.
+
+    ``(seg, u_near, dxdu_near)`` is what this function returned for an earlier ``x_near``;
+    when x lies on the same segment, Newton starts from the tangent prediction
+    ``u_near + (x - x_near) / dxdu_near``, else from the packed guess (``seg = -1``: none).
+    The result is polished to the tolerance of ``curve_value_and_derivative``. Outside the
+    Bezier domain the returned segment is -1.
+    """
+    if x < c[o + 1]:
+        return c[o + 3] + c[o + 5] * (x - c[o + 1]), c[o + 5], -1, 0.0, 0.0
+    if x > c[o + 2]:
+        return c[o + 4] + c[o + 6] * (x - c[o + 2]), c[o + 6], -1, 0.0, 0.0
+    if seg >= 0 and _on_segment(c, o, seg, x):
+        ox = o + HEADER + SEGMENT * seg
+        u = _polish_u(c, ox, x, u_near + (x - x_near) / dxdu_near if dxdu_near > 0.0 else u_near)
+    else:
+        seg = _segment(c, o, x)
+        if seg < 0:
+            return math.nan, math.nan, -1, 0.0, 0.0
+        ox = o + HEADER + SEGMENT * seg
+        u = _solve_u(c, ox, x)
+    _, dxdu, y, dydu = _power_point(u, c, ox)
+    return y, dydu / dxdu, seg, u, dxdu
+
+
+@kernel
+def curve_newton_step(
+    c: np.ndarray, o: int, x: float, seg: int, u: float
+) -> tuple[float, float, float, int, float, float]:
+    """One Newton step of the u solve at x, for solvers that converge u along with x.
+
+    From the guess ``u`` on segment ``seg`` (the packed guess when ``seg = -1`` or x lies
+    on another segment) returns ``(y, dy/dx, err, seg, u_new, du/dx)``: ``err = x(u) - x``,
+    ``y`` corrected to first order in err (``y(u) - y'(u) err / x'(u)``), ``u_new`` the
+    Newton iterate and ``du/dx = 1 / x'(u)``. As err goes to 0 these converge
+    quadratically to ``curve_value_and_derivative``'s values. Outside the Bezier domain
+    the curve is linear: exact values, err 0, segment -1.
+    """
+    if x < c[o + 1]:
+        return c[o + 3] + c[o + 5] * (x - c[o + 1]), c[o + 5], 0.0, -1, 0.0, 0.0
+    if x > c[o + 2]:
+        return c[o + 4] + c[o + 6] * (x - c[o + 2]), c[o + 6], 0.0, -1, 0.0, 0.0
+    if seg < 0 or not _on_segment(c, o, seg, x):
+        seg = _segment(c, o, x)
+        if seg < 0:
+            return math.nan, math.nan, math.nan, -1, 0.0, 0.0
+        u = _u_guess(c, o + HEADER + SEGMENT * seg, x)
+    ox = o + HEADER + SEGMENT * seg
+    xu, dxdu, y, dydu = _power_point(min(max(u, 0.0), 1.0), c, ox)
+    err = xu - x
+    dudx = 1.0 / dxdu
+    dydx = dydu * dudx
+    return y - dydx * err, dydx, err, seg, min(max(u, 0.0), 1.0) - err * dudx, dudx
 
 
 @kernel
@@ -216,7 +335,47 @@ def _u_many(c: np.ndarray, x: np.ndarray, seg: np.ndarray, u: np.ndarray) -> Non
     for k in range(x.shape[0]):
         i = _segment(c, 0, x[k])
         seg[k] = i
-        u[k] = _solve_u(c, HEADER + 12 * i, x[k]) if i >= 0 else math.nan
+        u[k] = _solve_u(c, HEADER + SEGMENT * i, x[k]) if i >= 0 else math.nan
+
+
+@kernel
+def _fill_u_guess(c: np.ndarray) -> None:
+    """Write each segment's ``_u_guess`` data into the packed curve ``c`` (offset 0).
+
+    For M cells evenly spaced in x over the segment: the scale M / (x_b - x_a), then u and
+    du/ds (s: position in a cell, 0..1) at the M + 1 knots, u solved to OpenSim's tolerance.
+    Only a starting point for Newton's method: a degenerate segment (x_b <= x_a) keeps
+    zeros (the guess u = 0).
+    """
+    m = U_GUESS_CELLS
+    for i in range(int(c[0])):
+        ox = HEADER + SEGMENT * i
+        width = c[ox + 5] - c[ox]
+        if not width > 0.0:
+            continue
+        g = ox + _U_GUESS
+        c[g] = m / width
+        for j in range(m + 1):
+            u = _polish_u(c, ox, c[ox] + width * j / m, j / m)
+            dxdu = _power_x(u, c, ox)[1]
+            c[g + 1 + 2 * j] = u
+            c[g + 2 + 2 * j] = width / (m * dxdu) if dxdu > 0.0 else 0.0
+
+
+# a_k = C(5, k) sum_i (-1)^(k - i) C(k, i) p_i: the power basis of a quintic Bezier.
+_POWER_BASIS = np.array([[math.comb(5, k) * (-1) ** (k - i) * math.comb(k, i) if i <= k else 0 for i in range(6)]
+                         for k in range(6)], dtype=np.float64)
+
+
+def _power_coefficients(p: np.ndarray) -> np.ndarray:
+    """Power-basis coefficients a_0..a_5 of the quintic Bezier with control points ``p``.
+
+    The rows of ``_POWER_BASIS`` past the first sum to zero, so they act on ``p_i - p_0``
+    instead, which keeps the cancellation small; ``a_0 = p_0``.
+    """
+    out = _POWER_BASIS @ (p - p[0])
+    out[0] = p[0]
+    return out
 
 
 # --------------------------------------------------------------------------- curve
@@ -252,8 +411,10 @@ class SmoothSegmentedFunction:
         object.__setattr__(self, "ctrl_y", cy)
         packed = np.concatenate(
             [[cx.shape[0], self.x0, self.x1, self.y0, self.y1, self.dydx0, self.dydx1],
-             np.hstack([cx, cy]).ravel()]
+             np.hstack([cx, cy, [_power_coefficients(r) for r in cx], [_power_coefficients(r) for r in cy],
+                        np.zeros((cx.shape[0], SEGMENT - _U_GUESS))]).ravel()]
         ).astype(np.float64)
+        _fill_u_guess(packed)
         # Kept writable for the kernels (numba compiles read-only arrays separately);
         # the public ``packed`` is a read-only view.
         object.__setattr__(self, "_kernel_data", packed)

@@ -26,7 +26,10 @@ Model (normalised by F0, l0 and l0*vmax):
   (OpenSim's ``isFiberStateClamped``);
 * reported passive fiber force = elastic + damping force (OpenSim ``getPassiveFiberForce``).
 
-The fiber ODE is stiff (time constants below 1 ms), so ``fiber_step`` is backward Euler.
+The fiber ODE is stiff (time constants below 1 ms), so ``fiber_step`` is backward Euler;
+for the damped model it is solved as one scalar equation in the end-of-step fiber velocity
+(the force balance at the end-of-step length), not as a velocity solve nested in a solve
+for the length.
 """
 
 from __future__ import annotations
@@ -56,7 +59,13 @@ from .base import (
     O_TENDON_LENGTH,
     register_muscle_model,
 )
-from .bezier import curve_derivative, curve_value, curve_value_and_derivative, packed_size
+from .bezier import (
+    curve_derivative,
+    curve_newton_step,
+    curve_value,
+    curve_value_and_derivative_near,
+    packed_size,
+)
 from .pennation import fiber_length_from_tendon, pennation_angle, pennation_constants
 from .properties import (
     N_COMMON,
@@ -72,6 +81,16 @@ from .properties import (
 SIGNIFICANT_REAL = 2.220446049250313e-16 ** 0.875  # SimTK::SignificantReal
 SQRT_EPS = 1.4901161193847656e-08  # SimTK::SqrtEps
 MIN_NONZERO_DAMPING_COEFFICIENT = 0.001
+# fiber_step's stopping rules. A Newton step moving the fiber by at most 1e-13 l0 ends the
+# solve (the bar is 1e-12 l0 from the exact root). A u solve with |x(u) - x| <= 1e-9 is one
+# Newton step from OpenSim's 100 eps: that step lands within K 1e-18 of x, K = |x''| / 2x'^2
+# <= 216 on OpenSim's default curves. The velocity's Newton iteration is taken to converge
+# as err_next <= K err^2 with K = |R''| / 2R' <= 1e3, and K estimated from the last two steps
+# must agree: over 4e5 random states (steps up to 30 ms) the roots so accepted are within
+# 5e-14 l0 of the safeguarded solver's (which stops at a step of 1e-13 l0).
+_STEP_TOLERANCE = 1e-13
+_U_NEAR_CONVERGED = 1e-9
+_NEWTON_K = 1e3
 
 # Packed Millard-specific slots (after the common ones).
 M_FIBER_DAMPING = N_COMMON + 0  # beta in use: 0 for the undamped model
@@ -414,9 +433,10 @@ def damped_norm_fiber_velocity(
     v = min(max(curve_value(p, C_FV_INVERSE, fv_guess), -1.0), 1.0)
     lo = -math.inf
     hi = math.inf
-    fv = 1.0
+    seg, v_near, u_near, dxdu_near = -1, 0.0, 0.0, 0.0  # warm start of the next u solve
     for _ in range(100):
-        fv, dfv = curve_value_and_derivative(p, C_FV, v)
+        fv, dfv, seg, u_near, dxdu_near = curve_value_and_derivative_near(p, C_FV, v, seg, v_near, u_near, dxdu_near)
+        v_near = v
         err = _fiber_force(fiso, a, fal, fv, fpe, v, beta) * cosphi - fse * fiso
         if abs(err) <= tol:
             return v, fv, True
@@ -527,16 +547,195 @@ def tendon_force(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float) -> 
 # --------------------------------------------------------------------------- stepping
 @kernel
 def fiber_step(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float, h: float) -> float:
-    """Backward-Euler step of the fiber length: the root of ``g(x) = x - lf - h v(a, x, lmt, vmt)``.
+    """Backward-Euler step of the fiber length: the root of ``x = lf + h v(a, x, lmt, vmt)``.
 
-    ``a``, ``lmt`` and ``vmt`` are end-of-step values. As ``thelen2003.fiber_step``: the
-    first iterate is the linearly implicit Euler step, then secant steps safeguarded by the
-    bracket the sign of ``g`` builds up (``g`` increases with x wherever the fiber-tendon
-    unit is stable), bisecting when a step leaves it. With a rigid tendon there is no fiber
-    state: the fiber length follows the MTU.
+    ``a``, ``lmt`` and ``vmt`` are end-of-step values. The damped model solves the step as
+    one scalar equation in the end-of-step velocity (``_damped_fiber_step``); the undamped
+    one by safeguarded secant steps on the fiber length (``_undamped_fiber_step``). With a
+    rigid tendon there is no fiber state: the fiber length follows the MTU.
     """
     if p[M_RIGID_TENDON] != 0.0:
         return _lengths(p, lf, lmt)[0]
+    if p[M_USE_DAMPING] != 0.0:
+        return _damped_fiber_step(p, a, lf, lmt, h)
+    return _undamped_fiber_step(p, a, lf, lmt, vmt, h)
+
+
+@kernel
+def _pennation_terms(p: np.ndarray, x: float) -> tuple[float, float, float, bool]:
+    """(sin alpha, cos alpha, -d alpha/dx, alpha varies with x) at fiber length x (m).
+
+    Fixed-width pennation: ``sin alpha = h / x``, so ``-d alpha/dx = tan(alpha) / x``, the
+    same angle as ``_pennation`` (by sqrt rather than asin/cos). At the maximum angle (x at
+    the pennation floor) alpha no longer varies with x.
+    """
+    if p[P_PENNATION_ANGLE_AT_OPTIMAL] <= 2.220446049250313e-16:
+        return 0.0, 1.0, 0.0, True
+    height = p[M_HEIGHT]
+    if x > p[M_PENNATION_MIN_FIBER_LENGTH] and height / x < p[M_MAX_SIN]:
+        sinphi = height / x
+        cosphi = math.sqrt(1.0 - sinphi * sinphi)
+        return sinphi, cosphi, sinphi / (cosphi * x), True
+    return p[M_MAX_SIN], math.cos(p[M_MAX_PENNATION]), 0.0, False
+
+
+@kernel
+def _damped_fiber_step(p: np.ndarray, a: float, lf: float, lmt: float, h: float) -> float:
+    """Backward Euler of the damped model as one root in the normalised velocity v.
+
+    With ``x = lf + h l0 vmax v`` the end-of-step fiber length (``lf`` floored), v solves
+    the damped force balance (Millard eq. 8, normalised by F0) at x::
+
+        R(v) = (a f_al(x / l0) f_v(v) + f_pe(x / l0) + beta v) cos(alpha(x)) - f_se(l_T(x) / lTs) = 0,
+
+    with ``l_T(x) = lmt - x cos(alpha(x))``: the root of the nested formulation (the
+    velocity solve inside a solve for x), without the nesting. Newton's method from v = 0
+    (so the first iterate is the linearly implicit Euler step), with the curves' analytic
+    slopes::
+
+        dR/dv = (a f_al f_v' + beta) cos(alpha)
+                + h l0 vmax [(a f_al' f_v + f_pe') cos(alpha) / l0 + F tan(alpha) sin(alpha) / x
+                             + f_se' / (lTs cos(alpha))],
+
+    F the bracket of R. Each curve's u solve takes one Newton step per iteration (from the
+    tangent prediction of the last), so u and v converge together, quadratically. Anything
+    unusual (the floor reached, dR/dv <= 0, no convergence in 16 iterations) hands over to
+    ``_damped_fiber_step_safeguarded``, which also handles the fiber floor.
+    """
+    lopt = p[P_OPTIMAL_FIBER_LENGTH]
+    lts = p[P_TENDON_SLACK_LENGTH]
+    beta = p[M_FIBER_DAMPING]
+    lmin = p[M_MIN_FIBER_LENGTH]
+    ac = clamp_activation(p, a)
+    x0 = max(lf, lmin)
+    dxdv = h * lopt * p[P_MAX_CONTRACTION_VELOCITY]  # m of fiber length per unit of v
+    v_floor = (lmin - x0) / dxdv  # <= 0: the velocity that lands on the floor
+    tol_v = _STEP_TOLERANCE * lopt / dxdv
+    # Each curve's u iterate: segment, u, and the x and du/dx of the step that gave it.
+    s_al, u_al, t_al, k_al = -1, 0.0, 0.0, 0.0
+    s_pe, u_pe, t_pe, k_pe = -1, 0.0, 0.0, 0.0
+    s_se, u_se, t_se, k_se = -1, 0.0, 0.0, 0.0
+    s_v, u_v, t_v, k_v = -1, 0.0, 0.0, 0.0
+    v = 0.0
+    previous = math.inf  # size of the previous Newton step
+    for _ in range(16 if v_floor < 0.0 else 0):
+        x = x0 + dxdv * v
+        sinphi, cosphi, tan_over_x, varies = _pennation_terms(p, x)
+        if not varies:
+            break
+        xn = x / lopt
+        tn = (lmt - x * cosphi) / lts
+        fal, dfal, e_al, s_al, u_al, k_al = curve_newton_step(p, C_FAL, xn, s_al, u_al + (xn - t_al) * k_al)
+        fpe, dfpe, e_pe, s_pe, u_pe, k_pe = curve_newton_step(p, C_FPE, xn, s_pe, u_pe + (xn - t_pe) * k_pe)
+        fse, dfse, e_se, s_se, u_se, k_se = curve_newton_step(p, C_FSE, tn, s_se, u_se + (tn - t_se) * k_se)
+        fv, dfv, e_v, s_v, u_v, k_v = curve_newton_step(p, C_FV, v, s_v, u_v + (v - t_v) * k_v)
+        t_al, t_pe, t_se, t_v = xn, xn, tn, v
+        fm = ac * fal * fv + fpe + beta * v
+        r = fm * cosphi - fse
+        dfdx = ((ac * dfal * fv + dfpe) / lopt) * cosphi + fm * sinphi * tan_over_x + dfse / (cosphi * lts)
+        dr = (ac * fal * dfv + beta) * cosphi + dfdx * dxdv
+        if not dr > 0.0:
+            break
+        step = -r / dr
+        # Accept v + step when every u solve is within one Newton step of OpenSim's
+        # tolerance (the values above include that step to first order) and v + step is
+        # within tol_v of the root: the step is that small, or the next one, K step^2,
+        # would be, both for K = |R''| / 2R' up to _NEWTON_K and for K estimated from the
+        # last two steps (K ~ |step| / |previous step|^2).
+        size = abs(step)
+        if max(max(abs(e_al), abs(e_pe)), max(abs(e_se), abs(e_v))) <= _U_NEAR_CONVERGED and (
+            size <= tol_v
+            or (_NEWTON_K * size * size <= tol_v and size * size * size <= tol_v * previous * previous)
+        ):
+            return x0 + dxdv * (v + step)
+        previous = size
+        v += step
+        if not v > v_floor:
+            break
+    return _damped_fiber_step_safeguarded(p, a, lf, lmt, h)
+
+
+@kernel
+def _damped_fiber_step_safeguarded(p: np.ndarray, a: float, lf: float, lmt: float, h: float) -> float:
+    """``_damped_fiber_step``'s root by Newton's method safeguarded by bisection.
+
+    R increases with v (f_v' >= 0, beta > 0, stiff tendon), so the sign of R builds a
+    bracket that catches every step that overshoots; the curves are evaluated to OpenSim's
+    u tolerance at every iterate (each u solve starting from the previous iterate's). x
+    cannot go below the fiber floor: when R >= 0 there, the fiber is held at the floor
+    (OpenSim's clamped state). Stops when a Newton step moves x by at most 1e-13 l0.
+    """
+    lopt = p[P_OPTIMAL_FIBER_LENGTH]
+    lts = p[P_TENDON_SLACK_LENGTH]
+    beta = p[M_FIBER_DAMPING]
+    lmin = p[M_MIN_FIBER_LENGTH]
+    ac = clamp_activation(p, a)
+    lf = max(lf, lmin)
+    dxdv = h * lopt * p[P_MAX_CONTRACTION_VELOCITY]
+    v_floor = (lmin - lf) / dxdv
+    tol_v = _STEP_TOLERANCE * lopt / dxdv
+    lo = v_floor  # R(lo) < 0, or lo is the floor not yet evaluated
+    hi = math.inf  # R(hi) > 0
+    floor_checked = False
+    # Warm starts of the four curves' u solves (segment, x, u, dx/du).
+    s_al, x_al, u_al, d_al = -1, 0.0, 0.0, 0.0
+    s_pe, x_pe, u_pe, d_pe = -1, 0.0, 0.0, 0.0
+    s_se, x_se, u_se, d_se = -1, 0.0, 0.0, 0.0
+    s_v, x_v, u_v, d_v = -1, 0.0, 0.0, 0.0
+    v = 0.0
+    for _ in range(100):
+        at_floor = v <= v_floor
+        if at_floor:
+            v = v_floor
+        x = lmin if at_floor else lf + dxdv * v
+        sinphi, cosphi, tan_over_x, _ = _pennation_terms(p, x)
+        xn = x / lopt
+        tn = (lmt - x * cosphi) / lts
+        fal, dfal, s_al, u_al, d_al = curve_value_and_derivative_near(p, C_FAL, xn, s_al, x_al, u_al, d_al)
+        fpe, dfpe, s_pe, u_pe, d_pe = curve_value_and_derivative_near(p, C_FPE, xn, s_pe, x_pe, u_pe, d_pe)
+        fse, dfse, s_se, u_se, d_se = curve_value_and_derivative_near(p, C_FSE, tn, s_se, x_se, u_se, d_se)
+        fv, dfv, s_v, u_v, d_v = curve_value_and_derivative_near(p, C_FV, v, s_v, x_v, u_v, d_v)
+        x_al, x_pe, x_se, x_v = xn, xn, tn, v
+        fm = ac * fal * fv + fpe + beta * v
+        r = fm * cosphi - fse
+        if at_floor:
+            if r >= 0.0:
+                return lmin  # the root lies at or below the floor: the fiber is held there
+            floor_checked = True
+        elif r > 0.0:
+            hi = v
+        elif r < 0.0:
+            lo = v
+        else:
+            return x
+        dfdx = ((ac * dfal * fv + dfpe) / lopt) * cosphi + fm * sinphi * tan_over_x + dfse / (cosphi * lts)
+        dr = (ac * fal * dfv + beta) * cosphi + dfdx * dxdv
+        step = -r / dr if dr > 0.0 else math.nan
+        if abs(step) <= tol_v:
+            return max(lf + dxdv * (v + step), lmin)
+        vn = v + step
+        if not lo < vn < hi:
+            if hi == math.inf:  # R < 0 so far: the root lies above
+                vn = v + max(1.0, 2.0 * abs(v))
+            elif vn <= lo and lo == v_floor and not floor_checked:
+                vn = v_floor
+            else:
+                vn = 0.5 * (lo + hi)
+            if hi - lo <= tol_v:
+                return max(lf + dxdv * vn, lmin)
+        v = vn
+    return max(lf + dxdv * v, lmin)
+
+
+@kernel
+def _undamped_fiber_step(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float, h: float) -> float:
+    """Backward Euler of the undamped model: the root of ``g(x) = x - lf - h v(a, x, lmt, vmt)``.
+
+    As ``thelen2003.fiber_step``: the first iterate is the linearly implicit Euler step,
+    then secant steps safeguarded by the bracket the sign of ``g`` builds up (``g``
+    increases with x wherever the fiber-tendon unit is stable), bisecting when a step
+    leaves it.
+    """
     lmin = p[M_MIN_FIBER_LENGTH]
     lopt = p[P_OPTIMAL_FIBER_LENGTH]
     tol = 1e-11 * lopt

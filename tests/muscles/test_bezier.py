@@ -4,12 +4,14 @@ Reference: OpenSim 4 source, ``SegmentedQuinticBezierToolkit``, ``SmoothSegmente
 and ``SmoothSegmentedFunctionFactory`` (M. Millard), and the properties their documentation
 states for the default muscle curves (ActiveForceLengthCurve, ForceVelocityCurve,
 FiberForceLengthCurve, TendonForceLengthCurve): values and slopes at the anchor points, C2
-continuity, linear extrapolation outside the Bezier domain.
+continuity, linear extrapolation outside the Bezier domain; exact rational arithmetic for
+the segments' polynomial evaluation.
 """
 
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -178,6 +180,84 @@ def test_integral_is_consistent_with_the_curve(key: str) -> None:
     d = 1e-6
     fd = (curve.integral(x + d) - curve.integral(x - d)) / (2 * d)
     np.testing.assert_allclose(fd, curve(x), rtol=0.0, atol=1e-7)
+
+
+# ----------------------------------------------------------------------------- evaluation
+def exact_bezier(points: np.ndarray, u: float) -> tuple[float, float]:
+    """(value, d/du) of the quintic Bezier in exact rational arithmetic, rounded once."""
+    p = [Fraction(float(v)) for v in points]
+    t = Fraction(u)
+    value = sum(math.comb(5, k) * t**k * (1 - t) ** (5 - k) * p[k] for k in range(6))
+    slope = sum(math.comb(4, k) * t**k * (1 - t) ** (4 - k) * 5 * (p[k + 1] - p[k]) for k in range(5))
+    return float(value), float(slope)
+
+
+@pytest.mark.parametrize("key", sorted(CURVES))
+def test_power_basis_evaluation_is_exact_to_round_off(key: str) -> None:
+    # The kernels evaluate each segment from power-basis coefficients packed with it.
+    # Against exact arithmetic they err by round-off only (measured <= 8e-15; OpenSim's
+    # expanded Bernstein forms, ``bezier_derivative_u``, by up to 4e-14, so 1e-13 between them).
+    curve = CURVES[key]
+    packed = np.array(curve.packed)
+    for i in range(curve.n_segments):
+        ox = bezier.HEADER + bezier.SEGMENT * i
+        for u in np.linspace(0.0, 1.0, 11):
+            x, dx, y, dy = bezier._power_point(u, packed, ox)
+            expected = exact_bezier(curve.ctrl_x[i], u) + exact_bezier(curve.ctrl_y[i], u)
+            np.testing.assert_allclose([x, dx, y, dy], np.array(expected)[[0, 1, 2, 3]], rtol=0, atol=1e-14)
+            opensim = [bezier.bezier_derivative_u(u, packed, ox + o, d) for o in (0, 6) for d in (0, 1)]
+            np.testing.assert_allclose([x, dx, y, dy], opensim, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("key", sorted(CURVES))
+def test_packed_guess_of_u(key: str) -> None:
+    # The piecewise-cubic guess of u(x) that seeds Newton's method: u itself at its knots
+    # (to the u solve's tolerance), within 0.05 of it between (measured <= 0.025).
+    curve = CURVES[key]
+    packed = np.array(curve.packed)
+    for i in range(curve.n_segments):
+        ox = bezier.HEADER + bezier.SEGMENT * i
+        u = np.linspace(0.0, 1.0, 201)
+        x = np.array([bezier._power_point(v, packed, ox)[0] for v in u])
+        guess = np.array([bezier._u_guess(packed, ox, v) for v in x])
+        assert np.abs(guess - u).max() < 0.05
+        knots = curve.ctrl_x[i, 0] + (curve.ctrl_x[i, 5] - curve.ctrl_x[i, 0]) * np.arange(9) / 8
+        solved = np.array([bezier._solve_u(packed, ox, v) for v in knots])
+        np.testing.assert_allclose([bezier._u_guess(packed, ox, v) for v in knots], solved, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("key", sorted(CURVES))
+def test_iterative_evaluations_match_the_direct_one(key: str) -> None:
+    # Solvers evaluate a curve at a converging sequence of x: from the previous solution
+    # (``curve_value_and_derivative_near``), or one Newton step of the u solve per call
+    # (``curve_newton_step``). A walk through every segment and both extrapolations,
+    # with steps small and large.
+    curve = CURVES[key]
+    packed = np.array(curve.packed)
+    lo, hi = curve.domain
+    walk = np.concatenate([np.linspace(lo - 0.1, hi + 0.1, 60), np.linspace(hi, lo, 7), lo + (hi - lo) * 0.3
+                           + 1e-7 * np.arange(5)])
+    seg, x_near, u_near, dxdu_near = -1, 0.0, 0.0, 0.0
+    for x in walk:
+        y, dydx = bezier.curve_value_and_derivative(packed, 0, x)
+        y_near, dydx_near, seg, u_near, dxdu_near = bezier.curve_value_and_derivative_near(
+            packed, 0, x, seg, x_near, u_near, dxdu_near)
+        x_near = x
+        # Both meet |x(u) - x| <= 100 eps from different starts: y differs by at most
+        # 2 |dy/dx| 100 eps (plus round-off); the slopes by less than 1e-10 relative.
+        assert abs(y_near - y) <= 2 * abs(dydx) * bezier.U_TOLERANCE + 1e-15
+        assert dydx_near == pytest.approx(dydx, rel=1e-10, abs=1e-12)
+        # Newton steps from the packed guess: |x(u) - x| falls quadratically (measured
+        # err_k+1 <= 200 err_k^2) to round-off (a few ulp of x), inside OpenSim's
+        # tolerance within 4 steps (measured).
+        s, u, errors = -1, 0.0, []
+        for _ in range(5):
+            y_n, dydx_n, err, s, u, _ = bezier.curve_newton_step(packed, 0, x, s, u)
+            errors.append(abs(err))
+        assert errors[-1] <= bezier.U_TOLERANCE
+        assert all(e1 <= 1e3 * e0 * e0 + 8 * bezier.EPS * max(1.0, abs(x)) for e0, e1 in zip(errors, errors[1:]))
+        assert abs(y_n - y) <= 2 * abs(dydx) * bezier.U_TOLERANCE + 1e-15
+        assert dydx_n == pytest.approx(dydx, rel=1e-10, abs=1e-12)
 
 
 # ----------------------------------------------------------------------------- construction

@@ -251,6 +251,76 @@ def test_fiber_step_is_a_converged_backward_euler_step(h: float) -> None:
     np.testing.assert_allclose(x, target, rtol=0, atol=1e-9)
 
 
+def nested_backward_euler(p: Millard2012Properties, a: np.ndarray, lf: np.ndarray, lmt: np.ndarray,
+                          h: np.ndarray) -> np.ndarray:
+    """The backward-Euler fiber length as first formulated: nested bisections, vectorised over states.
+
+    Outer: the root x of ``x - lf - h v(x)`` on [floor, 3 l0]. Inner: v(x) solves the damped
+    balance ``(a f_al f_v(v) + f_pe + beta v) cos(alpha) = f_se`` at x, bracketed by f_v in
+    [0, fmax]; a fiber at the floor cannot shorten (OpenSim's clamped state). Bisection to
+    round-off, no derivatives, only the curves and the geometry.
+    """
+    c = p.curves()
+    l0, lts, beta = p.optimal_fiber_length, p.tendon_slack_length, p.fiber_damping
+    height = l0 * math.sin(p.pennation_angle_at_optimal)
+    ac = np.clip(a, p.minimum_activation, 1.0)
+    lmin = p.minimum_fiber_length()
+    lf = np.maximum(lf, lmin)
+
+    def velocity(x: np.ndarray) -> np.ndarray:
+        cos = np.cos(np.arcsin(height / x))
+        fal, fpe = c.active_force_length(x / l0), c.fiber_force_length(x / l0)
+        fse = c.tendon_force_length((lmt - x * cos) / lts)
+        lo = (fse / cos - fpe - ac * fal * p.max_eccentric_velocity_force_multiplier) / beta - 1.0
+        hi = (fse / cos - fpe) / beta + 1.0
+        for _ in range(80):  # from a width of at most ~50 to round-off
+            mid = 0.5 * (lo + hi)
+            above = (ac * fal * c.force_velocity(mid) + fpe + beta * mid) * cos > fse
+            lo, hi = np.where(above, lo, mid), np.where(above, mid, hi)
+        v = 0.5 * (lo + hi) * l0 * p.max_contraction_velocity
+        shortens = (ac * fal * c.force_velocity(0.0) + fpe) * cos >= fse  # v <= 0, without round-off
+        return np.where((x <= lmin) & shortens, 0.0, v)
+
+    def g(x: np.ndarray) -> np.ndarray:
+        return x - lf - h * velocity(x)
+
+    lo = np.full_like(lf, lmin)
+    hi = np.full_like(lf, 3.0 * l0)
+    assert np.all(g(hi) > 0.0)  # a bracket: g(floor) <= 0 always (the fiber cannot shorten there)
+    held = g(lo) >= 0.0
+    for _ in range(70):  # from 3 l0 to round-off
+        mid = 0.5 * (lo + hi)
+        above = g(mid) > 0.0
+        lo, hi = np.where(above, lo, mid), np.where(above, mid, hi)
+    return np.where(held, lmin, 0.5 * (lo + hi))
+
+
+def test_fiber_step_is_the_nested_formulations_root() -> None:
+    # Activations x MTU lengths x starting fiber lengths (equilibria at other activations)
+    # x steps of 0.1, 1 and 10 ms; then fibers with slack tendons below, at and just above
+    # their floor (held there, or shortening towards it: the damped model's f_al is 0 there).
+    a, stretch, a0, h = (g.ravel() for g in np.meshgrid(
+        [0.01, 0.3, 1.0], [0.92, 1.0, 1.08], [0.02, 1.0], [1e-4, 1e-3, 1e-2], indexing="ij"))
+    lmt = stretch[:, None] * np.array([p.tendon_slack_length + p.optimal_fiber_length for p in PROPS])
+    lf = MODEL.equilibrium(a0[:, None], lmt).fiber_length
+    lmin = np.array([p.minimum_fiber_length() for p in PROPS])
+    near_floor = np.array([0.5, 1.0, 1.02, 1.1])[:, None] * lmin
+    lf = np.vstack([lf, near_floor])
+    height = L0 * np.sin([p.pennation_angle_at_optimal for p in PROPS])
+    along = np.sqrt(np.maximum(near_floor, lmin) ** 2 - height**2)  # the fiber along the tendon
+    lmt = np.vstack([lmt, 0.99 * np.array([p.tendon_slack_length for p in PROPS]) + along])
+    a = np.concatenate([a, np.ones(4)])
+    h = np.concatenate([h, np.full(4, 1e-2)])
+    new = np.stack([MODEL.fiber_step(a[k], lf[k], lmt[k], 0.0, h[k]) for k in range(len(a))])
+    expected = np.stack([nested_backward_euler(p, a, lf[:, j], lmt[:, j], h) for j, p in enumerate(PROPS)], axis=1)
+    assert np.median(np.abs(expected - lf) / L0) > 1e-3  # the fibers really move
+    np.testing.assert_array_equal(expected[-4:-2], np.broadcast_to(lmin, (2, 6)))  # held at the floor
+    assert np.all(expected[-2:] > lmin) and np.all(expected[-2:] < lf[-2:])  # shortening towards it
+    # The solver stops at a Newton step of 1e-13 l0 (measured error 1.5e-14 l0, the
+    # bisections' round-off included); the bar is 1e-12 l0.
+    np.testing.assert_allclose((new - expected) / L0, 0.0, rtol=0, atol=1e-12)
+
+
 def test_rigid_tendon() -> None:
     props = [p.replace(ignore_tendon_compliance=True) for p in PROPS]
     model = Millard2012EquilibriumMuscle(props)
