@@ -683,6 +683,8 @@ def run_study(study: Study, out: str | Path, executor: Any = "local", workers: i
             ex.close()
         if bar is not None:
             bar.close()
+    if not interrupted:
+        store.compact()
     table = store.read()
     text = ""
     if summarize and not interrupted:

@@ -7,6 +7,10 @@ complete parts (readers ignore hidden files, the next open removes them). Reader
 schema of one part, so every part carries the union of all columns: when new columns appear
 (the first successful run of a controller with its own metrics), the older parts are
 rewritten with them, each atomically; an interrupted rewrite is completed on the next open.
+
+When a study completes, ``compact`` merges the parts into one (readers open one file instead
+of hundreds): the merged part is renamed into place first, marked with the parts it replaces,
+and those are deleted after; a crash in between leaves them to the next open to delete.
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ import pyarrow.parquet as pq
 from .studies_exec import ROW_COLUMNS, STATUS_OK
 
 _PART = re.compile(r"^part-(\d{6})\.parquet$")
+#: Schema metadata key of a merged part: it holds every row of the parts numbered below it.
+_MERGED = b"fes_bench.merged_below"
 
 _FIXED_TYPES = {
     "run_id": pa.string(), "sample": pa.int64(), "controller": pa.string(), "controller_name": pa.string(),
@@ -60,6 +66,12 @@ class RunStore:
             tmp.unlink()  # a write cut short: never renamed into place, so never counted
         self._parts = sorted(p for p in self.path.iterdir() if _PART.match(p.name))
         schemas = [pq.read_schema(p) for p in self._parts]
+        merged = [i for i, sc in enumerate(schemas) if sc.metadata and _MERGED in sc.metadata]
+        if merged:  # a compaction cut short after its rename: its inputs are still there
+            last = merged[-1]
+            for p in self._parts[:last]:
+                p.unlink()
+            self._parts, schemas = self._parts[last:], schemas[last:]
         for s in schemas:
             for f in s:
                 self._fields.setdefault(f.name, f.type)
@@ -114,6 +126,18 @@ class RunStore:
         for r in rows:
             self._ids.add(r["run_id"])
             self._failed += r.get("status") != STATUS_OK
+
+    def compact(self) -> None:
+        """Merge every part into one (crash-safe, see the module docstring)."""
+        if len(self._parts) < 2:
+            return
+        table = pq.read_table(self.path).replace_schema_metadata({_MERGED: b"1"})
+        part = self.path / f"part-{self._next:06d}.parquet"
+        self._write(table, part)
+        for p in self._parts:
+            p.unlink()
+        self._parts = [part]
+        self._next += 1
 
     def _write(self, table: pa.Table, part: Path) -> None:
         tmp = part.with_name(f".{part.name}.tmp")

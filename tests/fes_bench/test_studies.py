@@ -246,6 +246,19 @@ def test_store_keeps_every_column_readable_and_ignores_cut_writes(tmp_path):
     reopened = RunStore(tmp_path, {"p": "float64"})
     assert reopened.run_ids() == {"0000-c", "0001-c", "0002-c"} and reopened.failed_count() == 1
     assert not list(store.path.glob(".*.tmp"))
+    # compaction: one part, same rows; a compaction cut short after its rename is completed
+    parts = sorted(store.path.glob("part-*.parquet"))
+    saved = {p.name: p.read_bytes() for p in parts}
+    reopened.compact()
+    assert [p.name for p in store.path.glob("part-*.parquet")] == ["part-000003.parquet"]
+    pd.testing.assert_frame_equal(pd.read_parquet(store.path), table)
+    for name, data in saved.items():  # as if killed before deleting the merged parts
+        (store.path / name).write_bytes(data)
+    again = RunStore(tmp_path, {"p": "float64"})
+    assert [p.name for p in store.path.glob("part-*.parquet")] == ["part-000003.parquet"]
+    assert again.run_ids() == {"0000-c", "0001-c", "0002-c"} and again.failed_count() == 1
+    again.append([{**base, "run_id": "0003-c", "status": "ok", "error": None, "metric.a": 4.0}])
+    assert list(pd.read_parquet(store.path)["run_id"]) == ["0000-c", "0001-c", "0002-c", "0003-c"]
 
 
 def test_failing_runs_become_rows(tmp_path):
