@@ -187,7 +187,8 @@ def batches(tasks: Sequence[RunTask], size: int) -> list[list[RunTask]]:
 class SerialExecutor(Executor):
     """Every run in this process, one after the other."""
 
-    def run(self, tasks, should_stop=None):
+    def run(self, tasks: Sequence[RunTask], should_stop: Callable[[], bool] | None = None
+            ) -> Iterator[list[dict[str, Any]]]:
         for t in tasks:
             if should_stop is not None and should_stop():
                 return
@@ -247,7 +248,7 @@ class LocalExecutor(Executor):
     #: Consecutive deaths before ``ready`` after which the pool gives up.
     MAX_START_FAILURES = 3
 
-    def __init__(self, workers: int | None = None, depth: int = 2, group_size: int = 1):
+    def __init__(self, workers: int | None = None, depth: int = 2, group_size: int = 1) -> None:
         import multiprocessing
 
         self.n = max(1, workers or os.cpu_count() or 1)
@@ -274,7 +275,8 @@ class LocalExecutor(Executor):
         child.close()
         return _Worker(proc, parent)
 
-    def run(self, tasks, should_stop=None):
+    def run(self, tasks: Sequence[RunTask], should_stop: Callable[[], bool] | None = None
+            ) -> Iterator[list[dict[str, Any]]]:
         from multiprocessing.connection import wait
 
         groups = collections.deque(batches(tasks, self.group_size))
@@ -370,7 +372,7 @@ class LocalExecutor(Executor):
 class DaskExecutor(Executor):
     """Tasks on a ``dask.distributed`` cluster: a new ``LocalCluster`` or an existing scheduler."""
 
-    def __init__(self, address: str | None = None, workers: int | None = None, group_size: int = 1):
+    def __init__(self, address: str | None = None, workers: int | None = None, group_size: int = 1) -> None:
         import logging
 
         from distributed import Client, LocalCluster
@@ -385,7 +387,8 @@ class DaskExecutor(Executor):
         else:
             self.client = Client(address, timeout=30)
 
-    def run(self, tasks, should_stop=None):
+    def run(self, tasks: Sequence[RunTask], should_stop: Callable[[], bool] | None = None
+            ) -> Iterator[list[dict[str, Any]]]:
         import uuid
 
         from distributed import wait

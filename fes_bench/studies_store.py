@@ -49,12 +49,13 @@ class RunStore:
         param_types: ``string`` or ``float64`` per parameter name (``param.<name>`` columns).
     """
 
-    def __init__(self, folder: str | Path, param_types: Mapping[str, str] | None = None):
+    def __init__(self, folder: str | Path, param_types: Mapping[str, str] | None = None) -> None:
         self.path = Path(folder) / "runs.parquet"
         self._param_types = {f"param.{k}": pa.string() if v == "string" else pa.float64()
                              for k, v in (param_types or {}).items()}
         self._fields: dict[str, pa.DataType] = {}
-        self._parts: list[Path] = []
+        # every part, in order, with its table once read or written (no re-reading at the end)
+        self._parts: dict[Path, pa.Table | None] = {}
         self._next = 0
         self._ids: set[str] = set()
         self._failed = 0
@@ -64,25 +65,25 @@ class RunStore:
     def _open(self) -> None:
         for tmp in self.path.glob(".part-*.tmp"):
             tmp.unlink()  # a write cut short: never renamed into place, so never counted
-        self._parts = sorted(p for p in self.path.iterdir() if _PART.match(p.name))
-        schemas = [pq.read_schema(p) for p in self._parts]
+        parts = sorted(p for p in self.path.iterdir() if _PART.match(p.name))
+        schemas = [pq.read_schema(p) for p in parts]
         merged = [i for i, sc in enumerate(schemas) if sc.metadata and _MERGED in sc.metadata]
         if merged:  # a compaction cut short after its rename: its inputs are still there
             last = merged[-1]
-            for p in self._parts[:last]:
+            for p in parts[:last]:
                 p.unlink()
-            self._parts, schemas = self._parts[last:], schemas[last:]
+            parts, schemas = parts[last:], schemas[last:]
+        self._parts = {p: pq.read_table(p) for p in parts}
         for s in schemas:
             for f in s:
                 self._fields.setdefault(f.name, f.type)
         if any(list(s.names) != list(self._fields) for s in schemas):
             self._rewrite_parts()
-        for p in self._parts:
-            t = pq.read_table(p, columns=["run_id", "status"])
+        for t in self._parts.values():
             self._ids.update(t.column("run_id").to_pylist())
             self._failed += sum(1 for s in t.column("status").to_pylist() if s != STATUS_OK)
-        if self._parts:
-            self._next = int(_PART.match(self._parts[-1].name).group(1)) + 1
+        if parts:
+            self._next = int(_PART.match(parts[-1].name).group(1)) + 1
 
     def run_ids(self) -> set[str]:
         """Ids of the recorded runs."""
@@ -121,22 +122,25 @@ class RunStore:
         table = pa.Table.from_pylist([dict(r) for r in rows], schema=self._schema())
         part = self.path / f"part-{self._next:06d}.parquet"
         self._write(table, part)
-        self._parts.append(part)
+        self._parts[part] = table
         self._next += 1
         for r in rows:
             self._ids.add(r["run_id"])
             self._failed += r.get("status") != STATUS_OK
 
+    def _table(self) -> pa.Table:
+        return pa.concat_tables(list(self._parts.values()))
+
     def compact(self) -> None:
         """Merge every part into one (crash-safe, see the module docstring)."""
         if len(self._parts) < 2:
             return
-        table = pq.read_table(self.path).replace_schema_metadata({_MERGED: b"1"})
+        table = self._table().replace_schema_metadata({_MERGED: b"1"})
         part = self.path / f"part-{self._next:06d}.parquet"
         self._write(table, part)
         for p in self._parts:
             p.unlink()
-        self._parts = [part]
+        self._parts = {part: table}
         self._next += 1
 
     def _write(self, table: pa.Table, part: Path) -> None:
@@ -145,17 +149,19 @@ class RunStore:
         os.replace(tmp, part)
 
     def _rewrite_parts(self) -> None:
+        """Give every part the current schema (null columns for the new fields)."""
         schema = self._schema()
-        for part in self._parts:
-            t = pq.read_table(part)
+        for part, t in self._parts.items():
             if t.schema.equals(schema):
                 continue
             cols = [t.column(f.name).cast(f.type) if f.name in t.column_names else pa.nulls(len(t), f.type)
                     for f in schema]
-            self._write(pa.Table.from_arrays(cols, schema=schema), part)
+            t = pa.Table.from_arrays(cols, schema=schema)
+            self._write(t, part)
+            self._parts[part] = t
 
     def read(self) -> pd.DataFrame:
         """Every recorded row (an empty frame with the fixed columns when there are none)."""
         if not self._parts:
             return pd.DataFrame({c: pd.Series(dtype="object") for c in ROW_COLUMNS})
-        return pd.read_parquet(self.path)
+        return self._table().replace_schema_metadata(None).to_pandas()
