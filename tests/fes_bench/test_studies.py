@@ -450,3 +450,17 @@ def test_record_worst_writes_rerun_recordings(local_run, tmp_path):
     for rid in expected:
         rrd = tmp_path / "worst" / rid / "run.rrd"
         assert rrd.stat().st_size > 1000 and (tmp_path / "worst" / rid / "metrics.json").is_file()
+
+
+def test_shipped_studies_load_and_share_their_patients():
+    protocols = Path(__file__).resolve().parents[2] / "protocols"
+    elbow = load_study(protocols / "study_predictor_elbow.yaml")
+    tremor = load_study(protocols / "study_tremor.yaml")
+    assert elbow.runs == 200 and len(elbow.dimensions) == 6 * 3 + 2
+    assert [c.name for c in tremor.controllers] == ["pid", "predictor", "cmc"]
+    freq = next(d for d in tremor.dimensions if d.name == "tremor.frequency_hz")
+    assert freq.targets == (("tremor", "oscillatory_drive", "frequency_hz"),) and (freq.low, freq.high) == (4.0, 8.0)
+    # the tremor study's patients are the tracking study's (its docstring says so)
+    shared = [d.name for d in elbow.dimensions]
+    assert [d.name for d in tremor.dimensions[:len(shared)]] == shared
+    assert np.array_equal(elbow.unit, tremor.unit[:, :len(shared)]) and elbow.seeds == tremor.seeds
