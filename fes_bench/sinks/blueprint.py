@@ -118,6 +118,7 @@ def signal_layout(columns: Iterable[str], controller: str) -> tuple[SeriesGroup,
         add(f"signals/{path}", [(c, c.split(".", 1)[1]) for c in cols if c.split(".", 1)[0] == prefix],
             1.0, unit, MUSCLE_COLORS)
     add("signals/command", [(c, c.split(".", 1)[1]) for c in cols if c.startswith("command.")], 1.0, "1", {})
+    add("signals/torque", [(c, c.split(".", 1)[1]) for c in cols if c.startswith("torque.")], 1.0, "N m", {})
     head = f"controller.{controller}."
     by_group: dict[str, list[tuple[str, str]]] = {}
     for c in cols:

@@ -1,16 +1,17 @@
-"""Rerun sink: every recorded signal and the moving arm in the Rerun viewer, live or as ``.rrd``.
+"""Rerun sink: a run's signals and the moving arm in the Rerun viewer, live or as ``.rrd``.
 
 The sink reads only what the runner recorded (a ``LiveRecord`` during the run, or a finished
 run's DataFrame); physics and controllers know nothing of it. Time series go out in columnar
 chunks (``send_columns``, one multi-series ``Scalars`` entity per plot group, see
 ``fes_bench.sinks.blueprint``) at the rows ``timeseries.parquet`` holds (``outputs.signals``
-and ``outputs.decimation`` apply). The 3D scene is MuJoCo's kinematics of the recorded
+and ``outputs.decimation`` apply; by default the columns the panels show, ``PANEL_SIGNALS``).
+The 3D scene is MuJoCo's kinematics of the recorded
 ``q.<joint>`` recomputed on the sink's own ``MjData`` at a decimated rate (60 Hz): bone
 capsules posed by ``Transform3D``, joint axes, each tendon's path through its sites and
 wrap tangent points (``ten_wrapadr``/``ten_wrapnum``/``wrap_xpos``, the arc on the wrapping
 sphere or cylinder drawn in between) coloured by activation with a radius growing with
 tendon force, and the reference posture as a wireframe ghost arm. The sink also derives a
-tremor band power (3-12 Hz) of every free joint angle. ``docs/rerun.md`` describes it all.
+tremor band power (``metrics.tremor_band_hz``, 3-12 Hz by default) of every free joint angle. ``docs/rerun.md`` describes it all.
 
 Modes (``fes-bench run --rerun MODE``): ``spawn`` (start a viewer, stream live),
 ``connect[=ADDRESS]`` (stream live to a running viewer), ``save[=RUN.rrd]`` (file; default
@@ -19,9 +20,11 @@ Modes (``fes-bench run --rerun MODE``): ``spawn`` (start a viewer, stream live),
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import math
 import shutil
+import socket
 import sys
 import time
 import uuid
@@ -36,7 +39,7 @@ import pandas as pd
 import rerun as rr
 from scipy import signal
 
-from arm_models.arm26 import ARM26_JOINTS, compile_model
+from arm_models.arm26 import ARM26_JOINTS, CompiledArm, compile_model
 
 from ..config import Protocol, dump_protocol
 from ..runner import LiveRecord, RunObserver, RunResult
@@ -53,16 +56,25 @@ FPS = 60.0
 #: bigger chunks (fewer calls; nobody waits for them).
 FLUSH_INTERVAL_S = 0.2
 SAVE_INTERVAL_S = 1.0
-#: Tremor band (Hz; a protocol's ``metrics.tremor_band_hz`` replaces it) and trailing window
-#: (s) of the sink's band power of each joint angle.
+#: Default tremor band (Hz; the sink uses the protocol's ``metrics.tremor_band_hz``, the band
+#: of the tremor metrics) and trailing window (s) of the sink's band power of each joint angle.
 TREMOR_BAND_HZ = (3.0, 12.0)
 BAND_POWER_WINDOW_S = 1.0
 #: Straight pieces drawn along a tendon's arc over a wrapping surface.
 ARC_SEGMENTS = 8
+#: How long ``close`` waits for a live viewer to take the last chunks (s).
+LIVE_FLUSH_TIMEOUT_S = 10.0
 #: Tendon line radius: BASE + PER_FMAX * min(F / F_max, 1.5) (m).
 TENDON_RADIUS_BASE = 0.0015
 TENDON_RADIUS_PER_FMAX = 0.005
 GHOST_COLOR = (90, 230, 120, 70)
+#: Time-series columns a recording holds by default: what the default panels show (the rest
+#: stays in ``timeseries.parquet``; ``signals=("*",)`` records every column).
+PANEL_SIGNALS: tuple[str, ...] = (
+    "q.*", "reference.*", "measured.*", "reference_model.*", "prediction.*", "qdot.*", "command.*", "torque.*",
+    "controller.*", "excitation.*", "excitation_fes.*", "excitation_voluntary.*", "excitation_tremor.*",
+    "activation.*", "tendon_force.*",
+)
 BAND_POWER_PATH = "signals/tremor_band_power"
 
 
@@ -428,12 +440,15 @@ class RerunSink(RunObserver):
     """A run observer that streams a run to Rerun (live modes) or records it (``save``).
 
     Pass it to ``run_protocol(..., observer=sink)``; or use :func:`record_result` on a
-    finished run. Live modes send what was recorded at least every ``flush_interval`` s of
+    finished run. The time series recorded are the columns of ``timeseries.parquet`` that
+    match ``signals`` (default ``PANEL_SIGNALS``; locked joints' constant angles left out),
+    at its rows. Live modes send what was recorded at least every ``flush_interval`` s of
     wall time (default ``FLUSH_INTERVAL_S``; ``save``: ``SAVE_INTERVAL_S``); the file is
     complete after ``finish`` (or ``close``).
     """
 
-    def __init__(self, mode: RerunMode, fps: float = FPS, flush_interval: float | None = None):
+    def __init__(self, mode: RerunMode, fps: float = FPS, flush_interval: float | None = None,
+                 signals: Sequence[str] = PANEL_SIGNALS):
         if mode.kind == "off":
             raise ValueError("RerunSink: mode 'off' records nothing; do not create a sink")
         if flush_interval is None:
@@ -443,8 +458,14 @@ class RerunSink(RunObserver):
         self.mode = mode
         self.fps = fps
         self.flush_interval = flush_interval
+        self.signals = tuple(signals)
         self.rec: rr.RecordingStream | None = None
+        self.protocol: Protocol | None = None  # set by start
+        self.blueprint: rr.blueprint.Blueprint | None = None  # made at the first chunk
         self.closed = False
+        self.prepared = False
+        self._attached = False
+        self._record: Any = None
         self.last_send = -math.inf
 
     # -- RunObserver -------------------------------------------------------------------------
@@ -459,11 +480,12 @@ class RerunSink(RunObserver):
         self.next_row = 0
         self.last_send = -math.inf
         self.groups: tuple[SeriesGroup, ...] | None = None
-        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+        self.prepare()
+        assert self.rec is not None
+        if self.mode.live:
+            self.rec.connect_grpc(self.mode.url or DEFAULT_GRPC_URL)
         self.rec.send_recording_name(protocol.name)
-        if self.mode.kind == "spawn":
-            rr.spawn(connect=False, executable_path=_viewer_executable(), recording=self.rec)
-        if arm is not None and hasattr(arm, "model") and hasattr(arm, "spec"):
+        if isinstance(arm, CompiledArm):
             spec, model = arm.spec, arm.model
         else:
             from ..plant import arm_spec
@@ -476,8 +498,8 @@ class RerunSink(RunObserver):
         self.free_joints = self.scene.joints
         self.band: BandPower | None = None
         self.band_joints: tuple[str, ...] = ()
-        band = getattr(protocol.metrics, "tremor_band_hz", None)
-        self.band_hz: tuple[float, float] = (float(band[0]), float(band[1])) if band else TREMOR_BAND_HZ
+        lo, hi = protocol.metrics.tremor_band_hz
+        self.band_hz: tuple[float, float] = (float(lo), float(hi))
         self._log_static(protocol)
 
     def update(self, record: Any) -> None:
@@ -486,11 +508,10 @@ class RerunSink(RunObserver):
             self.last_send = time.perf_counter()
 
     def finish(self, result: RunResult) -> None:
-        if self.rec is None:
+        if self.rec is None or self.protocol is None:
             return
-        record = getattr(self, "_record", None)
-        if record is not None:
-            self._send(record)
+        if self._record is not None:
+            self._send(self._record)
         rec = self.rec
         for name, comp in result.companions.items():
             self._log_companion(name, comp)
@@ -501,13 +522,50 @@ class RerunSink(RunObserver):
         self.close()
 
     # -- public helpers ----------------------------------------------------------------------
+    def prepare(self) -> None:
+        """Live modes: make sure a viewer listens (``spawn`` starts one first).
+
+        Called by ``start``; call it earlier to fail before a run starts.
+
+        Raises:
+            ValueError: ``connect`` and nothing listens at the address.
+            RuntimeError: ``spawn`` and the viewer did not start (e.g. no display).
+        """
+        if self.prepared:
+            return
+        if self.rec is None:
+            self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+        if not self.mode.live:
+            self.prepared = True
+            return
+        url = self.mode.url or DEFAULT_GRPC_URL
+        if self.mode.kind == "spawn" and not viewer_listening(url):
+            port = int(url.split("://", 1)[1].split("/", 1)[0].rpartition(":")[2])
+            rr.spawn(port=port, connect=False, executable_path=_viewer_executable(), recording=self.rec)
+            if not viewer_listening(url):
+                raise RuntimeError("the Rerun viewer did not start (see its message above; no display?); "
+                                   "record with --rerun save=RUN.rrd and open the file with `rerun RUN.rrd`")
+        elif not viewer_listening(url):
+            raise ValueError(f"rerun mode connect: no Rerun viewer listens at {url}; start one (`rerun`), "
+                             "or use --rerun spawn or --rerun save=RUN.rrd")
+        self.prepared = True
+
     def close(self) -> None:
         """Send what is buffered and close the sinks (the ``.rrd`` is complete afterwards)."""
         if self.rec is None or self.closed:
             return
         self.closed = True
+        if self.protocol is None:  # never started: nothing to record
+            self.rec.disconnect()
+            return
         self._attach()  # a run that ended before its first chunk still gets its file/viewer
-        self.rec.flush()
+        if self.mode.live:
+            try:
+                self.rec.flush(timeout_sec=LIVE_FLUSH_TIMEOUT_S)
+            except RuntimeError as exc:  # the SDK's message names the URL and how long it tried
+                warnings.warn(f"Rerun sink: the viewer did not take the recording: {exc}", stacklevel=2)
+        else:
+            self.rec.flush()
         self.rec.disconnect()
 
     # -- internals ---------------------------------------------------------------------------
@@ -553,8 +611,8 @@ class RerunSink(RunObserver):
                     ), static=True)
         for ax in scene.axes:
             rec.log(f"world/arm/{ax.body}/axis_{ax.joint}", rr.Arrows3D(
-                origins=[ax.origin - 0.04 * ax.axis], vectors=[0.08 * ax.axis], colors=[(250, 220, 60)],
-                radii=[0.002], labels=[ax.joint], show_labels=False), static=True)
+                origins=[ax.origin - 0.06 * ax.axis], vectors=[0.12 * ax.axis], colors=[(250, 200, 40)],
+                radii=[0.003], labels=[ax.joint], show_labels=False), static=True)
         for m in scene.tendons:
             rec.log(f"world/arm/muscles/{m}", rr.LineStrips3D.from_fields(labels=[m], show_labels=True), static=True)
         rec.log("run/protocol", rr.TextDocument(dump_protocol(protocol)), static=True)
@@ -584,7 +642,9 @@ class RerunSink(RunObserver):
 
     def _layout(self, cols: Mapping[str, np.ndarray]) -> None:
         """Entities from the first recorded columns; the blueprint; then attach the sinks."""
-        names = ["time"] + [c for c in cols if c != "time" and any(_match(c, p) for p in self.patterns)]
+        locked = {f"{k}.{j}" for j in ARM26_JOINTS if j not in self.free_joints for k in ("q", "qdot")}
+        names = ["time"] + [c for c in cols if c != "time" and c not in locked
+                            and any(_match(c, p) for p in self.patterns) and any(_match(c, p) for p in self.signals)]
         self.groups = signal_layout(names, self.protocol.controller.name)
         rec = self.rec
         assert rec is not None
@@ -610,18 +670,20 @@ class RerunSink(RunObserver):
         self._attach()
 
     def _attach(self) -> None:
-        if getattr(self, "_attached", False) or self.rec is None:
+        """Save mode: open the file with the blueprint as its default (after the first chunk,
+        when the columns are known). Live modes are connected in ``start`` and get the
+        blueprint sent as the active one (connecting with data already buffered can block
+        while no viewer answers)."""
+        if self._attached or self.rec is None:
             return
         self._attached = True
-        bp = getattr(self, "blueprint", None)
+        bp = self.blueprint
         if self.mode.kind == "save":
             assert self.mode.path is not None
             self.mode.path.parent.mkdir(parents=True, exist_ok=True)
             self.rec.save(self.mode.path, default_blueprint=bp)
-        elif self.mode.kind == "spawn":
-            self.rec.connect_grpc(DEFAULT_GRPC_URL, default_blueprint=bp)
-        else:
-            self.rec.connect_grpc(self.mode.url, default_blueprint=bp)
+        elif bp is not None:
+            self.rec.send_blueprint(bp, make_active=True, make_default=True)
 
     def _send(self, record: Any) -> None:
         self._record = record
@@ -687,32 +749,52 @@ class RerunSink(RunObserver):
 
 
 def _match(column: str, pattern: str) -> bool:
-    import fnmatch
-
     return fnmatch.fnmatchcase(column, pattern)
 
 
 # ---------------------------------------------------------------------------------- entry points
+def viewer_listening(url: str, timeout: float = 1.0) -> bool:
+    """Whether something accepts TCP connections at a gRPC ``url``'s host and port."""
+    rest = url.split("://", 1)[1].split("/", 1)[0]
+    host, _, port = rest.rpartition(":")
+    default = 443 if url.startswith("rerun+https://") else 80
+    try:
+        with socket.create_connection((host.strip("[]") or "127.0.0.1", int(port) if port else default), timeout):
+            return True
+    except OSError:
+        return False
+
+
 def make_sink(mode: str | RerunMode, folder: str | Path | None = None) -> RerunSink | None:
-    """A sink for ``--rerun MODE`` (``None`` for ``off``); ``ValueError`` on a bad mode."""
+    """A sink for ``--rerun MODE`` (``None`` for ``off``), its viewer ready (``prepare``).
+
+    Raises:
+        ValueError: a bad mode, or ``connect`` with no viewer listening at the address.
+        RuntimeError: ``spawn`` could not start a viewer.
+    """
     m = parse_mode(mode, folder) if isinstance(mode, str) else mode
-    return None if m.kind == "off" else RerunSink(m)
+    if m.kind == "off":
+        return None
+    sink = RerunSink(m)
+    sink.prepare()
+    return sink
 
 
-def record_result(result: RunResult, path_or_mode: str | Path, fps: float = FPS) -> Path | None:
+def record_result(result: RunResult, path_or_mode: str | Path, fps: float = FPS,
+                  signals: Sequence[str] = PANEL_SIGNALS) -> Path | None:
     """Record a finished run the way a live run is recorded (studies: e.g. the worst k runs).
 
     ``path_or_mode`` is an ``.rrd`` path, or a mode (``spawn``, ``connect[=ADDRESS]``,
     ``save=RUN.rrd``). Reads ``result.timeseries`` as written (outputs already applied), so
     the 3D scene needs its ``q.<joint>`` columns. Returns the file written, if any.
     """
-    if isinstance(path_or_mode, Path) or str(path_or_mode).endswith(".rrd") and "=" not in str(path_or_mode):
+    if isinstance(path_or_mode, Path) or (str(path_or_mode).endswith(".rrd") and "=" not in str(path_or_mode)):
         mode = RerunMode("save", path=Path(path_or_mode))
     else:
         mode = parse_mode(str(path_or_mode))
     if mode.kind == "off":
         return None
-    sink = RerunSink(mode, fps=fps)
+    sink = RerunSink(mode, fps=fps, signals=signals)
     record = _FrameRecord(result.timeseries)
     sink.start(result.protocol, None, record)
     sink.update(record)

@@ -79,14 +79,15 @@ def test_recording_matches_timeseries(cli_run):
     n = len(df)
     assert n == 501  # 0.5 s at 1 kHz, both ends
     expected = {
-        "/signals/joints/r_elbow_flex/angle", "/signals/joints/r_shoulder_elev/angle", "/signals/joint_velocity",
+        "/signals/joints/r_elbow_flex/angle", "/signals/joint_velocity",
         "/signals/excitation/total", "/signals/excitation/fes", "/signals/activation", "/signals/tendon_force",
-        "/signals/fiber_length", "/signals/command", "/signals/controller/integral", "/signals/controller/error",
+        "/signals/command", "/signals/controller/integral", "/signals/controller/error",
         "/signals/tremor_band_power/run",
-        "/world/arm/r_humerus", "/world/arm/r_ulna_radius_hand", "/world/reference/r_ulna_radius_hand",
+        "/world/arm/r_humerus", "/world/arm/r_ulna_radius_hand",
+        "/world/reference/r_humerus", "/world/reference/r_ulna_radius_hand",
         *(f"/world/arm/muscles/{m}" for m in ARM26_MUSCLES),
     }
-    assert expected <= set(data)
+    assert set(data) == expected  # the panels' signals (PANEL_SIGNALS); the locked shoulder left out
     t_ns = np.rint(df["time"].to_numpy() * 1e9).astype(np.int64)
     for entity, cols in data.items():
         if entity.startswith("/signals/"):
@@ -165,6 +166,14 @@ def test_chunking_and_record_result_give_the_same_recording(cli_run, tmp_path):
             np.testing.assert_array_equal(scalars(other[entity]), scalars(data[entity]))
         np.testing.assert_array_equal(np.array(other["/world/arm/muscles/BRA"]["LineStrips3D:radii"]),
                                       np.array(data["/world/arm/muscles/BRA"]["LineStrips3D:radii"]))
+    # every column on request: those outside the panels too, at every row
+    record_result(result, tmp_path / "all.rrd", signals=("*",))
+    everything = read_rrd(tmp_path / "all.rrd")
+    assert set(everything) - set(data) == {
+        "/signals/excitation/baseline", "/signals/excitation/requested", "/signals/excitation/clipped",
+        "/signals/fiber_length", "/signals/mtu_length", "/signals/mtu_velocity"}
+    np.testing.assert_array_equal(scalars(everything["/signals/fiber_length"]),
+                                  df[[f"fiber_length.{m}" for m in ARM26_MUSCLES]].to_numpy())
 
 
 def test_live_sends_at_least_every_flush_interval(monkeypatch):
