@@ -38,5 +38,21 @@ controller:
     u_max: 1.0
   mapping:
     r_elbow_flex: {agonists: [BRA], antagonists: [TRIlat, TRImed]}
+variants:
+  # The arm tuning (docs/predictor.md, "On the arm"): Lambda(s) = s (s+10)^3 makes the virtual
+  # command a PI on tau, u = (s+10)/s tau; k_C = 1 keeps the command off its bounds; gamma and h0
+  # set the prediction loop (bandwidth ~ sqrt(gamma) = 630 rad/s, k = 2 sqrt(gamma h0) = 400 1/s).
+  tuned:
+    controller:
+      name: predictor
+      rate_hz: 1000.0
+      params:
+        filter_polynomial: [1, 40, 600, 4000, 10000]
+        control_polynomial: [1, 30, 300, 1000, 0]
+        gamma: 400000.0
+        k_c: 1.0
+        h0: 0.1
+      mapping:
+        r_elbow_flex: {agonists: [BRA], antagonists: [TRIlat, TRImed]}
 outputs:
   folder: runs/predictor_elbow_fast

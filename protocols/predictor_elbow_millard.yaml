@@ -1,6 +1,8 @@
 name: predictor_elbow_millard
 description: >-
-  Dissertation section 5.9, Fig. 5.17: the same controller, no retuning, on a Millard plant with modified parameters (TRIlat/TRImed/BRA max isometric force 500/500/1100 N, tendon slack 0.1/0.1/0.09 m, optimal fiber 0.08/0.08/0.05 m), reference -20 tanh(3 sin(5t)) + 100 deg.
+  Dissertation section 5.9, Fig. 5.17: the same controller, no retuning, on a Millard plant with modified parameters (TRIlat/TRImed/BRA max isometric force 500/500/1100 N, tendon slack 0.1/0.1/0.09 m, optimal fiber 0.08/0.08/0.05 m), reference -20 tanh(3 sin(5t)) + 100 deg. With these muscles the elbow cannot be held above 99 deg
+  (fes_bench.feasibility: BRA at full activation against gravity and the triceps' passive force), so
+  the upper half of this reference is unreachable; the `reachable` variant moves it to 55-95 deg.
 model:
   muscle_model: millard
   muscles:
@@ -42,5 +44,36 @@ controller:
     u_max: 1.0
   mapping:
     r_elbow_flex: {agonists: [BRA], antagonists: [TRIlat, TRImed]}
+variants:
+  # Static capacity allows 0-99 deg: the same square-ish wave, 55-95 deg, same controller.
+  reachable:
+    model:
+      muscle_model: millard
+      muscles:
+        TRIlat: {max_isometric_force: 500.0, tendon_slack_length: 0.1, optimal_fiber_length: 0.08}
+        TRImed: {max_isometric_force: 500.0, tendon_slack_length: 0.1, optimal_fiber_length: 0.08}
+        BRA: {max_isometric_force: 1100.0, tendon_slack_length: 0.09, optimal_fiber_length: 0.05}
+      locked_joints: [r_shoulder_elev]
+      initial_posture:
+        units: deg
+        angles: {r_shoulder_elev: 0.0, r_elbow_flex: 75.0}
+      initial_activation: 0.01
+    reference:
+      r_elbow_flex:
+        units: deg
+        signal: {tanh: {amplitude: -20.0, gain: 3.0, offset: 75.0, of: {sine: {amplitude: 1.0, angular_frequency: 5.0}}}}
+  # The Thelen-tuned controller of predictor_elbow_sine's `tuned` variant, not retuned.
+  tuned:
+    controller:
+      name: predictor
+      rate_hz: 1000.0
+      params:
+        filter_polynomial: [1, 40, 600, 4000, 10000]
+        control_polynomial: [1, 30, 300, 1000, 0]
+        gamma: 400000.0
+        k_c: 1.0
+        h0: 0.1
+      mapping:
+        r_elbow_flex: {agonists: [BRA], antagonists: [TRIlat, TRImed]}
 outputs:
   folder: runs/predictor_elbow_millard
