@@ -54,5 +54,33 @@ variants:
       params: {kp: 3.0, ki: 6.0, kd: 0.15}
       mapping:
         r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
+  # The predictor tuned for tremor (docs/predictor.md, "Tremor suppression"): Delta(s) = (s+3)^4,
+  # Lambda(s) = s (s+3)^3 (u = (s+3)/s tau), k_C = 0.35, gamma = 4e5, h0 = 0.1; reference: the task
+  # trajectory (the protocol's reference block).
+  predictor:
+    controller:
+      name: predictor
+      rate_hz: 1000.0
+      params:
+        filter_polynomial: [1, 12, 54, 108, 81]
+        control_polynomial: [1, 9, 27, 27, 0]
+        gamma: 400000.0
+        k_c: 0.35
+        h0: 0.1
+      mapping:
+        r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
+  # Section 5.9's parameters unchanged (k_C = 100: bang-bang), for comparison.
+  predictor_5_9:
+    controller:
+      name: predictor
+      rate_hz: 1000.0
+      params:
+        filter_polynomial: [1, 40, 600, 4000, 10000]
+        control_polynomial: [1, 4.0, 5.31, 2.34, 0.0]
+        gamma: 500000.0
+        k_c: 100.0
+        h0: 0.001
+      mapping:
+        r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
 outputs:
   folder: runs/tremor_kinetic_elbow

@@ -54,5 +54,36 @@ variants:
       mapping:
         r_shoulder_elev: {agonists: [BIClong], antagonists: [TRIlong]}
         r_elbow_flex: {agonists: [BRA, BICshort], antagonists: [TRIlat, TRImed]}
+  # The predictor on the elbow only (the shoulder left to the patient), tremor tuning.
+  predictor:
+    controller:
+      name: predictor
+      rate_hz: 1000.0
+      joints: [r_elbow_flex]
+      params:
+        filter_polynomial: [1, 12, 54, 108, 81]
+        control_polynomial: [1, 9, 27, 27, 0]
+        gamma: 400000.0
+        k_c: 0.35
+        h0: 0.1
+      mapping:
+        r_elbow_flex: {agonists: [BRA, BICshort], antagonists: [TRIlat, TRImed]}
+  # Both joints: the tremor tuning with predictor_arm26_mimo's decoupling F = [[1, 0], [1, 1]].
+  predictor_mimo:
+    controller:
+      name: predictor_mimo
+      rate_hz: 1000.0
+      params:
+        filter_polynomial: [1, 12, 54, 108, 81]
+        control_polynomial: [1, 9, 27, 27, 0]
+        gamma: 400000.0
+        k_c: [1.0, 0.35]
+        h0: 0.1
+        beta_min: [[0, 0, 0, 1, 0, 0, 0, -0.1], [0, 0, 0, 0.75, 0, 0, 0, 1]]
+        beta_max: [[0, 0, 0, 1, 0, 0, 0, 0.1], [0, 0, 0, 1.25, 0, 0, 0, 1]]
+        beta_0: [[0, 0, 0, 1, 0, 0, 0, 0], [0, 0, 0, 1, 0, 0, 0, 1]]
+      mapping:
+        r_shoulder_elev: {agonists: [BIClong], antagonists: [TRIlong]}
+        r_elbow_flex: {agonists: [BRA, BICshort], antagonists: [TRIlat, TRImed]}
 outputs:
   folder: runs/tremor_postural_arm26
