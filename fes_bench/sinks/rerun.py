@@ -466,6 +466,7 @@ class RerunSink(RunObserver):
         self.prepared = False
         self._attached = False
         self._record: Any = None
+        self.seen: set[str] = set()
         self.last_send = -math.inf
 
     # -- RunObserver -------------------------------------------------------------------------
@@ -642,10 +643,8 @@ class RerunSink(RunObserver):
 
     def _layout(self, cols: Mapping[str, np.ndarray]) -> None:
         """Entities from the first recorded columns; the blueprint; then attach the sinks."""
-        locked = {f"{k}.{j}" for j in ARM26_JOINTS if j not in self.free_joints for k in ("q", "qdot")}
-        names = ["time"] + [c for c in cols if c != "time" and c not in locked
-                            and any(_match(c, p) for p in self.patterns) and any(_match(c, p) for p in self.signals)]
-        self.groups = signal_layout(names, self.protocol.controller.name)
+        self.seen = set(cols)
+        self.groups = signal_layout(["time"] + self._recorded(cols), self.protocol.controller.name)
         rec = self.rec
         assert rec is not None
         for g in self.groups:
@@ -668,6 +667,33 @@ class RerunSink(RunObserver):
         shown = ctrl + tuple(j for j in self.free_joints if j not in ctrl)
         self.blueprint = default_blueprint(self.groups, shown, self._camera(q0), extra)
         self._attach()
+
+    def _recorded(self, columns: Sequence[str]) -> list[str]:
+        """The columns to record: kept by ``outputs.signals`` and ``signals``, locked joints left out."""
+        locked = {f"{k}.{j}" for j in ARM26_JOINTS if j not in self.free_joints for k in ("q", "qdot")}
+        return [c for c in columns if c != "time" and c not in locked
+                and any(_match(c, p) for p in self.patterns) and any(_match(c, p) for p in self.signals)]
+
+    def _late_columns(self, cols: Mapping[str, np.ndarray], record: Any, start: int) -> None:
+        """Columns that appear after the first chunk (a controller internal first set later):
+        entities of their own (not in the blueprint), their earlier rows sent now."""
+        new = [c for c in cols if c not in self.seen]
+        if not new:
+            return
+        self.seen.update(new)
+        assert self.groups is not None and self.rec is not None
+        taken = {g.path for g in self.groups}
+        added = []
+        for g in signal_layout(["time"] + self._recorded(new), self.protocol.controller.name):
+            path, k = g.path, 1
+            while path in taken:
+                k += 1
+                path = f"{g.path}_{k}"
+            added.append(SeriesGroup(path, g.columns, g.names, g.scale, g.unit, g.colors))
+            self.rec.log(path, rr.SeriesLines(names=list(g.names), colors=list(g.colors)), static=True)
+        if added and start > 0:
+            self._send_scalars(record.columns(0, start), 0, added)
+        self.groups = self.groups + tuple(added)
 
     def _attach(self) -> None:
         """Save mode: open the file with the blueprint as its default (after the first chunk,
@@ -694,24 +720,31 @@ class RerunSink(RunObserver):
         self.next_row = stop
         if self.groups is None:
             self._layout(cols)
-        rec = self.rec
-        assert self.groups is not None
-        t = cols["time"]
-        first = (-start) % self.decimation
-        rows = slice(first, None, self.decimation)
-        if len(t[rows]):
-            tc = rr.TimeColumn(TIMELINE, duration=_durations(t[rows]))
-            for g in self.groups:
-                if all(c in cols for c in g.columns):
-                    values = np.column_stack([cols[c][rows] for c in g.columns]).astype(float) * g.scale
-                    rec.send_columns(g.path, [tc], rr.Scalars.columns(scalars=values))
-            if self.band is not None:
-                angles = np.degrees(np.column_stack([cols[f"q.{j}"][rows] for j in self.band_joints]))
-                rec.send_columns(f"{BAND_POWER_PATH}/run", [tc], rr.Scalars.columns(scalars=self.band.push(angles)))
+        else:
+            self._late_columns(cols, record, start)
+        assert self.groups is not None and self.rec is not None
+        self._send_scalars(cols, start, self.groups, band=True)
         if self.has_3d:
             self._send_scene(cols, start, stop)
         if self.mode.live:
-            rec.flush(timeout_sec=0.0)
+            self.rec.flush(timeout_sec=0.0)
+
+    def _send_scalars(self, cols: Mapping[str, np.ndarray], start: int, groups: Sequence[SeriesGroup],
+                      band: bool = False) -> None:
+        """Rows ``start + i`` of ``cols`` that the time series keeps (``outputs.decimation``)."""
+        rec = self.rec
+        assert rec is not None
+        rows = slice((-start) % self.decimation, None, self.decimation)
+        t = cols["time"][rows]
+        if not len(t):
+            return
+        tc = rr.TimeColumn(TIMELINE, duration=_durations(t))
+        for g in groups:
+            values = np.column_stack([cols[c][rows] for c in g.columns]).astype(float) * g.scale
+            rec.send_columns(g.path, [tc], rr.Scalars.columns(scalars=values))
+        if band and self.band is not None:
+            angles = np.degrees(np.column_stack([cols[f"q.{j}"][rows] for j in self.band_joints]))
+            rec.send_columns(f"{BAND_POWER_PATH}/run", [tc], rr.Scalars.columns(scalars=self.band.push(angles)))
 
     def _send_scene(self, cols: Mapping[str, np.ndarray], start: int, stop: int) -> None:
         rec = self.rec

@@ -24,7 +24,7 @@ from scipy import signal
 from arm_models.arm26 import ARM26_MUSCLES, compile_model, default_spec
 from fes_bench.cli import main
 from fes_bench.config import load_protocol
-from fes_bench.runner import run_protocol
+from fes_bench.runner import RunResult, run_protocol
 from fes_bench.sinks.rerun import (
     BandPower,
     RerunMode,
@@ -174,6 +174,31 @@ def test_chunking_and_record_result_give_the_same_recording(cli_run, tmp_path):
         "/signals/fiber_length", "/signals/mtu_length", "/signals/mtu_velocity"}
     np.testing.assert_array_equal(scalars(everything["/signals/fiber_length"]),
                                   df[[f"fiber_length.{m}" for m in ARM26_MUSCLES]].to_numpy())
+
+
+def test_a_column_that_appears_later_is_recorded_in_full(cli_run, tmp_path):
+    """A controller internal first set mid-run (e.g. ASMC's ``grg.iterations``) gets its own
+    entity with every row, the earlier ones sent when it appears."""
+    _, df, _ = cli_run
+    df = df.assign(**{"controller.pid.late": np.arange(len(df), dtype=float)})
+
+    class Growing:  # a record whose columns gain one after the first chunk
+        rows_done = 100
+        def columns(self, start=0, stop=None):
+            stop = self.rows_done if stop is None else min(stop, self.rows_done)
+            hidden = [] if self.rows_done > 100 else ["controller.pid.late"]
+            return {c: df[c].to_numpy()[start:stop] for c in df.columns if c not in hidden}
+
+    proto = load_protocol(PID, ["simulation.duration=0.5"])
+    sink = RerunSink(RerunMode("save", path=tmp_path / "late.rrd"), flush_interval=1e-9)
+    record = Growing()
+    sink.start(proto, None, record)
+    sink.update(record)
+    record.rows_done = len(df)
+    sink.update(record)
+    sink.finish(RunResult(proto, df, {}, {}))
+    late = read_rrd(tmp_path / "late.rrd")["/signals/controller/late"]
+    np.testing.assert_array_equal(scalars(late)[:, 0], np.arange(len(df)))
 
 
 def test_live_sends_at_least_every_flush_interval(monkeypatch):
