@@ -53,6 +53,11 @@ Controllers (registered on import):
   the text: k_hat would otherwise grow on an error the muscles cannot remove). One sample
   runs as a single compiled call (``chain_kernel``) of the same kernels as ``asmc_step``,
   ``ForceDistribution.solve`` and ``BacksteppingLaw.step``.
+
+Both controllers also drive an arm with one of the two joints locked
+(``context.extras["locked_joints"]``, e.g. the shoulder of the elbow protocols): the ASMC then
+runs on the free joint's row of eq. 2.1 with the locked angle fixed (``two_link.
+reduced_drift_and_gain``), and the GRG distributes that one moment.
 """
 
 from __future__ import annotations
@@ -67,8 +72,13 @@ from numpy.typing import ArrayLike
 from muscles import Thelen2003Properties
 from muscles._jit import kernel
 
-from . import two_link
-from .backstepping import BacksteppingLaw, BacksteppingState, backstepping_kernel, isometric_force_range
+from .backstepping import (
+    BacksteppingLaw,
+    BacksteppingState,
+    backstepping_kernel,
+    fiber_length_from_force,
+    isometric_force_range,
+)
 from .base import (
     OBSERVES_FULL_STATE,
     Controller,
@@ -78,9 +88,13 @@ from .base import (
     register_controller,
 )
 from .grg import DIRECTIONS, STATUS_INFEASIBLE, STATUS_NAMES, ForceDistribution, grg_kernel, solve_small
-from .two_link import TABLE_2_1_NOMINAL, TABLE_2_1_PHYSICAL, TwoLinkParameters, _drift_and_gain
+from .two_link import TABLE_2_1_NOMINAL, TABLE_2_1_PHYSICAL, TwoLinkParameters, _reduced_drift_and_gain
 
 DEG = math.pi / 180.0
+#: Where the chain's nominal muscles take their fiber lengths from: the measured fiber
+#: lengths (the text's full state), or the nominal fiber lengths that carry the measured
+#: tendon forces (``backstepping.fiber_length_from_force``; the same on a Thelen plant).
+FIBER_STATES = ("measured", "tendon_force")
 
 
 # --------------------------------------------------------------------------- the law
@@ -325,7 +339,8 @@ def asmc_step(
 # --------------------------------------------------------------------------- the chain
 @kernel
 def chain_kernel(
-    arm: np.ndarray, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray,
+    arm: np.ndarray, q: np.ndarray, qd: np.ndarray, free: np.ndarray, r: np.ndarray, rd: np.ndarray,
+    rdd: np.ndarray,
     gains: np.ndarray, big_k_min: np.ndarray, big_k_max: np.ndarray, dead_zone: bool,
     k_hat: np.ndarray, big_k_hat: np.ndarray, u_prev: np.ndarray,
     arms: np.ndarray, lmt: np.ndarray, lf: np.ndarray, act: np.ndarray, params: np.ndarray,
@@ -336,26 +351,34 @@ def chain_kernel(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool, int, np.ndarray, int]:
     """One sample of the chapter-2 chain, compiled end to end.
 
-    The composition ``two_link.drift_and_gain`` -> ``asmc_step`` -> isometric bounds ->
+    The composition ``two_link.reduced_drift_and_gain`` -> ``asmc_step`` -> isometric bounds ->
     ``ForceDistribution.solve`` -> ``BacksteppingLaw.step`` (with the anti-windup rule of
     ``AsmcController``), in one call so that a 1 kHz controller pays one dispatch.
     Returns ``(u, s, k_new, big_k_new, u_prev_new, fallback, grg_status, forces,
-    grg_iterations)``; ``bs_out``/``flags`` receive the backstepping outputs.
+    grg_iterations)``; ``bs_out``/``flags`` receive the backstepping outputs. ``q``, ``qd``
+    and ``arms`` (M, 2) cover both model joints (a locked one at its angle, speed 0);
+    ``free`` lists the controlled ones (model indices), the order of ``r`` and the gains.
     """
     n_m = lmt.shape[0]
-    f, g = _drift_and_gain(arm, q, qd)
+    nj = free.shape[0]
+    f, g = _reduced_drift_and_gain(arm, q, qd, free)
+    e = np.empty(nj)
+    edot = np.empty(nj)
+    for j in range(nj):
+        e[j] = q[free[j]] - r[j]
+        edot[j] = qd[free[j]] - rd[j]
     u, s, k_new, big_new, fallback = _asmc_update(
-        f, g, q - r, qd - rd, rdd, gains, big_k_min, big_k_max, k_hat, big_k_hat, u_prev, dead_zone, dt
+        f, g, e, edot, rdd, gains, big_k_min, big_k_max, k_hat, big_k_hat, u_prev, dead_zone, dt
     )
-    nj = q.shape[0]
     a = np.empty((nj, n_m))
     lmt_dot = np.empty(n_m)
     for i in range(n_m):
         acc = 0.0
-        for j in range(nj):
-            a[j, i] = arms[i, j]
+        for j in range(arms.shape[1]):
             acc += arms[i, j] * qd[j]
         lmt_dot[i] = -acc  # dl_MT/dt = -r' qd (OpenSim sign)
+        for j in range(nj):
+            a[j, i] = arms[i, free[j]]
     lo = f_min.copy()
     hi = f_max.copy()
     if isometric:
@@ -436,13 +459,23 @@ class _TwoLinkAsmc(Controller):
             raise ValueError(f"controller {self.name!r}: sample_time must be > 0, got {context.sample_time!r}")
         shoulder = str(p.get("shoulder_joint", _ARM26_SHOULDER))
         elbow = str(p.get("elbow_joint", _ARM26_ELBOW))
+        locked = dict(context.extras.get("locked_joints", {}))
         for key, joint in (("shoulder_joint", shoulder), ("elbow_joint", elbow)):
-            if joint not in context.joints:
+            if joint not in context.joints and joint not in locked:
                 raise ValueError(
                     f"controller {self.name!r}: {key} {joint!r} is not a controlled joint; "
-                    f"controlled: {', '.join(context.joints)} (the two-link ASMC needs both joints)"
+                    f"controlled: {', '.join(context.joints)} (the two-link ASMC needs both joints, or the other "
+                    "one locked: context.extras['locked_joints'])"
                 )
-        self.model_joints = (shoulder, elbow)
+        if shoulder not in context.joints and elbow not in context.joints:
+            raise ValueError(f"controller {self.name!r}: neither {shoulder!r} nor {elbow!r} is a controlled joint")
+        #: The two links' joints (model order) and the controlled ones among them (the
+        #: other one locked: eq. 2.1 reduced to the free joint's row).
+        self.arm_joints = (shoulder, elbow)
+        self.model_joints = tuple(j for j in self.arm_joints if j in context.joints)
+        self._free_model = np.array([self.arm_joints.index(j) for j in self.model_joints], dtype=np.int64)
+        self._q_locked = np.array([float(locked.get(j, 0.0)) for j in self.arm_joints])
+        n = len(self.model_joints)
         # reference/command order (context.joints) <-> model order (shoulder, elbow)
         self._ref_index = np.array([context.joints.index(j) for j in self.model_joints])
         free = tuple(context.extras.get("free_joints", context.joints))
@@ -456,7 +489,7 @@ class _TwoLinkAsmc(Controller):
         self._state_index = np.array([free.index(j) for j in self.model_joints])
         self.arm = self._arm_parameters(p.get("arm", "nominal"))
         self.gains = AsmcGains.create(
-            2,
+            n,
             self._per_joint(p, "c", self._DEFAULTS["c"]),
             self._per_joint(p, "p_alpha", self._DEFAULTS["p_alpha"]),
             self._per_joint(p, "p_beta", self._DEFAULTS["p_beta"]),
@@ -466,9 +499,12 @@ class _TwoLinkAsmc(Controller):
             dead_zone=bool(p.get("dead_zone", True)),
         )
         self._k_initial = self._per_joint(p, "k_initial", 0.0)
-        self._big_k_initial = np.broadcast_to(np.asarray(p.get("big_k_initial", 0.0), dtype=float), (2, 2)).copy()
+        big_k_initial = np.asarray(p.get("big_k_initial", 0.0), dtype=float)
+        if big_k_initial.ndim != 0 and big_k_initial.shape != (n, n):
+            raise ValueError(f"controller {self.name!r}: 'big_k_initial' must be a scalar or {n}x{n}; got {big_k_initial.tolist()}")
+        self._big_k_initial = np.broadcast_to(big_k_initial, (n, n)).copy()
         self.dt = float(context.sample_time)
-        self.asmc_state = AsmcState.zeros(2)
+        self.asmc_state = AsmcState.zeros(n)
         self._last = None
 
     # ------------------------------------------------------------- parameters
@@ -507,21 +543,23 @@ class _TwoLinkAsmc(Controller):
     def _per_joint(self, p: Mapping[str, Any], key: str, default: float | tuple[float, float]) -> np.ndarray:
         """A per-joint gain in model order from a scalar, a list in context.joints order or {joint: value}.
 
-        ``default`` (used when ``key`` is absent) is a scalar or a pair in model order.
+        ``default`` (used when ``key`` is absent) is a scalar or a pair in model order
+        (shoulder, elbow), of which the controlled joints' entries are taken.
         """
+        n = len(self.model_joints)
         if key not in p:
-            return np.broadcast_to(np.asarray(default, dtype=float), (2,)).copy()
+            return np.broadcast_to(np.asarray(default, dtype=float), (2,))[self._free_model].copy()
         value = p[key]
         if isinstance(value, Mapping):
             unknown = sorted(set(value) - set(self.model_joints))
-            if unknown or len(value) != 2:
+            if unknown or len(value) != n:
                 raise ValueError(
                     f"controller {self.name!r}: {key!r} needs exactly the joints {', '.join(self.model_joints)}; got {dict(value)}"
                 )
             return np.array([float(value[j]) for j in self.model_joints])
         arr = np.asarray(value, dtype=float)
         if arr.ndim == 0:
-            return np.full(2, float(arr))
+            return np.full(n, float(arr))
         if arr.shape != (len(self.context.joints),):
             raise ValueError(
                 f"controller {self.name!r}: {key!r} = {value!r}; give a scalar, {len(self.context.joints)} values in "
@@ -532,19 +570,25 @@ class _TwoLinkAsmc(Controller):
     # ------------------------------------------------------------- the ASMC layer
     def reset(self, obs: Observation, ref: ReferenceSample) -> None:
         self.asmc_state = self.gains.project(
-            AsmcState(self._k_initial.copy(), self._big_k_initial.copy(), np.zeros(2))
+            AsmcState(self._k_initial.copy(), self._big_k_initial.copy(), np.zeros(len(self.model_joints)))
         )
         self._last = None
 
     def _state(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+        """(q, qd) of both model joints (shoulder, elbow), a locked one at its angle, speed 0."""
         if obs.q_all is None or obs.qdot_all is None:
             raise ValueError(f"controller {self.name!r} observes the full state; Observation.q_all/qdot_all are missing")
-        return obs.q_all[self._state_index], obs.qdot_all[self._state_index]
+        q = self._q_locked.copy()
+        qd = np.zeros(2)
+        q[self._free_model] = obs.q_all[self._state_index]
+        qd[self._free_model] = obs.qdot_all[self._state_index]
+        return q, qd
 
     def _asmc(self, q: np.ndarray, qd: np.ndarray, ref: ReferenceSample) -> "AsmcOutput":
-        i = self._ref_index
-        f, g = two_link.drift_and_gain(self.arm, q, qd)
-        out = asmc_step(self.gains, self.asmc_state, f, g, q - ref.r[i], qd - ref.rdot[i], ref.rddot[i], self.dt)
+        i, free = self._ref_index, self._free_model
+        f, g = _reduced_drift_and_gain(self.arm.packed, q, qd, free)
+        out = asmc_step(self.gains, self.asmc_state, f, g, q[free] - ref.r[i], qd[free] - ref.rdot[i], ref.rddot[i],
+                        self.dt)
         self.asmc_state = out.state
         self._g = g
         return out
@@ -624,6 +668,12 @@ class AsmcController(_TwoLinkAsmc):
       ``context.muscles`` order), else ``context.nominal.muscle_properties`` (an
       ``Arm26Spec``), else Arm26's .osim file.
 
+    ``nominal_muscle_model`` (only ``"thelen"``; default: the plant's model, so a Millard
+    plant needs it said explicitly) and ``fiber_state`` (``FIBER_STATES``: ``"measured"``,
+    the default, or ``"tendon_force"``: the nominal fiber lengths that carry the measured
+    tendon forces, which makes the level-2 error a force error on a plant whose muscle model
+    differs from the nominal one; identical on a Thelen plant).
+
     Params ``grg`` (``ForceDistribution.create`` arguments: ``w1``, ``w2``, ``f_min``,
     ``f_max`` (default the muscles' max isometric forces), ``force_tolerance``,
     ``max_iterations``, ``direction``) and ``backstepping`` (``BacksteppingLaw.create``
@@ -637,11 +687,21 @@ class AsmcController(_TwoLinkAsmc):
     _DEFAULTS: ClassVar[Mapping[str, Any]] = {"c": (11.0, 3.0), "p_alpha": 2.0, "p_beta": 50.0}
 
     def __init__(self, params: Mapping[str, Any], context: ControllerContext):
-        _check_keys(self.name, params, self._ASMC_KEYS + ("grg", "backstepping", "anti_windup"))
+        _check_keys(self.name, params, self._ASMC_KEYS + ("grg", "backstepping", "anti_windup", "nominal_muscle_model",
+                                                         "fiber_state"))
         super().__init__(params, context)
         self._anti_windup = bool(self.params.get("anti_windup", True))
-        if context.muscle_model != "thelen":
-            raise ValueError(f"controller 'asmc': muscle_model {context.muscle_model!r} unsupported; allowed: thelen")
+        self._fiber_state = str(self.params.get("fiber_state", "measured"))
+        if self._fiber_state not in FIBER_STATES:
+            raise ValueError(f"controller 'asmc': fiber_state = {self._fiber_state!r}; allowed: {', '.join(FIBER_STATES)}")
+        # The chain inverts Thelen muscles (eqs. 2.25-2.32). A plant of another muscle model is
+        # driven through Thelen nominal muscles only when the protocol says so explicitly.
+        nominal_model = self.params.get("nominal_muscle_model", context.muscle_model)
+        if nominal_model != "thelen":
+            hint = ("" if "nominal_muscle_model" in self.params else
+                    "; set nominal_muscle_model: thelen to drive this plant through Thelen nominal muscles")
+            raise ValueError(f"controller 'asmc': muscle_model {nominal_model!r} unsupported as the nominal model; "
+                             f"allowed: thelen{hint}")
         props = context.extras.get("muscle_properties")
         if props is None and hasattr(context.nominal, "muscle_properties"):
             table = context.nominal.muscle_properties
@@ -719,14 +779,21 @@ class AsmcController(_TwoLinkAsmc):
         i = self._ref_index
         lmt, arms = self.moment_arms(q)
         st, bs, dist, law = self.asmc_state, self.bs_state, self.distribution, self.law
+        lf = np.ascontiguousarray(obs.fiber_length, dtype=float)
+        if self._fiber_state == "tendon_force":
+            if obs.tendon_force is None:
+                raise ValueError("controller 'asmc': fiber_state 'tendon_force' needs Observation.tendon_force")
+            measured, lf = lf, np.empty(self._n_muscles)
+            fiber_length_from_force(law.muscles.params, np.ascontiguousarray(obs.tendon_force, dtype=float),
+                                    np.ascontiguousarray(lmt, dtype=float), measured, lf)
         bs_out = np.empty((self._n_muscles, 6))
         flags = np.empty(self._n_muscles, dtype=np.int64)
         u, s, k_new, big_new, u_next, fallback, status, forces, iterations = chain_kernel(
-            self.arm.packed, q, qd, ref.r[i], ref.rdot[i], ref.rddot[i],
+            self.arm.packed, q, qd, self._free_model, ref.r[i], ref.rdot[i], ref.rddot[i],
             self.gains.packed, self.gains.big_k_min, self.gains.big_k_max, self.gains.dead_zone,
             st.k_hat, st.big_k_hat, st.u_prev,
             np.ascontiguousarray(arms, dtype=float), np.ascontiguousarray(lmt, dtype=float),
-            np.ascontiguousarray(obs.fiber_length, dtype=float), np.ascontiguousarray(obs.activation, dtype=float),
+            lf, np.ascontiguousarray(obs.activation, dtype=float),
             law.muscles.params, dist.f_min, dist.f_max, self._isometric_bounds, dist.w1, dist.w2,
             dist.force_tolerance, dist.max_iterations, DIRECTIONS[dist.direction],
             self.f_prev, self._bs_gains, law.cross_coupling, bs.a_d, bs.started,

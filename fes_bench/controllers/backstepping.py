@@ -294,6 +294,29 @@ def isometric_force_range(params: np.ndarray, lf: np.ndarray, lo: np.ndarray, hi
         hi[i] = f0 * (fal + fpe)
 
 
+@kernel
+def fiber_length_from_force(params: np.ndarray, force: np.ndarray, lmt: np.ndarray, lf: np.ndarray,
+                            out: np.ndarray) -> None:
+    """The nominal fiber lengths (m) that carry the measured tendon forces ``force`` (N).
+
+    ``desired_fiber_length`` at the measured force: the fiber state the nominal muscle
+    model attributes to what the tendon is actually pulling. Equal to the measured fiber
+    length ``lf`` when plant and nominal muscles are the same model; for another plant
+    model (Millard) it makes the level-2 error a force error, ``e_l ~ (F - F_d) / grad F``.
+    A slack tendon (``force <= 0``) or an unreachable force leaves the measured length
+    (capped at the slack boundary, where the nominal tendon starts to pull).
+    """
+    for i in range(lf.shape[0]):
+        p = params[i]
+        ld, _, _, flag = desired_fiber_length(p, force[i], lmt[i])
+        if flag != FLAG_OK:
+            out[i] = lf[i]
+        elif force[i] > 0.0:
+            out[i] = ld
+        else:
+            out[i] = min(lf[i], ld)
+
+
 # --------------------------------------------------------------------------- the laws
 @kernel
 def _sat(x: float) -> float:

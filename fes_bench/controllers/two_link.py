@@ -168,6 +168,28 @@ def _drift_and_gain(p: np.ndarray, q: np.ndarray, qdot: np.ndarray) -> tuple[np.
     return f, g
 
 
+@kernel
+def _reduced_drift_and_gain(p: np.ndarray, q: np.ndarray, qdot: np.ndarray, free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(f, g) of the free joints ``free`` (model indices) with the other joint locked.
+
+    Both free: eq. (2.2) of the whole arm. One free (j): the locked joint's constraint
+    moment absorbs its own row, leaving ``M_jj qdd_j + b_j = tau_j`` with the locked
+    joint's speed zero in ``qdot``: ``f = -b_j / M_jj``, ``g = 1 / M_jj``.
+    """
+    if free.shape[0] == 2:
+        return _drift_and_gain(p, q, qdot)
+    m11, m12, m22, b_s, b_e, _ = _terms(p, q, qdot)
+    f = np.empty(1)
+    g = np.empty((1, 1))
+    if free[0] == SHOULDER:
+        f[0] = -b_s / m11
+        g[0, 0] = 1.0 / m11
+    else:
+        f[0] = -b_e / m22
+        g[0, 0] = 1.0 / m22
+    return f, g
+
+
 def _bias_and_mass(p: TwoLinkParameters, q: np.ndarray, qdot: np.ndarray) -> tuple[float, float, float, float, float, float]:
     return _terms(p.packed, np.asarray(q, dtype=float), np.asarray(qdot, dtype=float))
 
@@ -189,6 +211,19 @@ def forward_dynamics(p: TwoLinkParameters, q: np.ndarray, qdot: np.ndarray, tau:
 def drift_and_gain(p: TwoLinkParameters, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(f, g) of eq. (2.2), ``qdd = f + g tau``: f = -M^{-1}(C qd + G) (rad/s^2), g = M^{-1}."""
     return _drift_and_gain(p.packed, np.asarray(q, dtype=float), np.asarray(qdot, dtype=float))
+
+
+def reduced_drift_and_gain(
+    p: TwoLinkParameters, q: np.ndarray, qdot: np.ndarray, free: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(f, g) of the joints ``free`` (model indices, ascending) with the other one locked at ``q``.
+
+    ``q``, ``qdot`` are full (shoulder, elbow) vectors; a locked joint's speed must be 0.
+    """
+    idx = np.asarray(free, dtype=np.int64)
+    if idx.ndim != 1 or not 1 <= idx.size <= 2 or np.any(np.diff(idx) <= 0) or np.any((idx < 0) | (idx > 1)):
+        raise ValueError(f"two_link: free joints must be 1 or 2 ascending indices in {{0, 1}}, got {free!r}")
+    return _reduced_drift_and_gain(p.packed, np.asarray(q, dtype=float), np.asarray(qdot, dtype=float), idx)
 
 
 def energy(p: TwoLinkParameters, q: np.ndarray, qdot: np.ndarray) -> float:
