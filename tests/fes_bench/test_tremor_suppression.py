@@ -1,0 +1,96 @@
+"""FES tremor suppression with the predictor controller (its ``predictor`` protocol variants).
+
+References: the bars of issue 6 (postural elbow, 5 Hz: 3-12 Hz band power of the elbow angle
+reduced >= 60 % against the no-FES twin, mean FES excitation <= 0.3 on every muscle, mean
+posture within 2 deg of 90 deg; kinetic elbow: reduction >= 50 %, voluntary trajectory RMS
+error <= 3 deg); metric definitions in docs/metrics.md (``fes_bench.tremor``), the no-FES twin
+simulated by the runner. The controller sees only the measured angle (1 kHz, 0.05 deg noise).
+
+Runs are shortened to 6 s (analysis window 1-6 s) and the patient's holding excitations are
+sampled at 0.5 Hz instead of 20 Hz: the postural target is constant, so the feed-forward is
+the same (the kinetic protocol's 0.2 Hz target at 2 Hz: PID figures change by < 0.1 %).
+
+Figures measured when these tests were written (full 10 s runs):
+* postural, 5 Hz: predictor 95.7 % (PID baseline 59.0 %, section-5.9 predictor 88 % but mean
+  FES 0.5), mean FES <= 0.10, posture 90.0 deg, 12-100 Hz power 0.007 deg^2 (no FES 0.0011);
+* sweep 3-10 Hz: predictor 88-99 %, PID 96 % at 3 Hz down to -225 % at 10 Hz;
+* kinetic: predictor 94.6 %, voluntary RMS error 0.49 deg (PID 48.7 %, 1.14 deg).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fes_bench.config import load_protocol
+from fes_bench.metrics import band_power
+from fes_bench.runner import RunResult, run_protocol
+
+ROOT = Path(__file__).resolve().parents[2]
+ELBOW = "r_elbow_flex"
+SHORT = ["simulation.duration=6.0", "voluntary.hold_samples_hz=0.5"]
+
+
+def run(name: str, variant: str, sets: list[str] = ()) -> RunResult:
+    return run_protocol(load_protocol(ROOT / "protocols" / f"{name}.yaml", SHORT + list(sets), variant))
+
+
+@pytest.fixture(scope="module")
+def postural() -> RunResult:
+    return run("tremor_postural_elbow", "predictor")
+
+
+def test_postural_tremor_bars(postural: RunResult) -> None:
+    tremor = postural.metrics["tremor"]
+    assert tremor[ELBOW]["reduction_percent"] >= 60.0
+    assert abs(tremor[ELBOW]["mean_angle_deg"] - 90.0) <= 2.0
+    assert set(tremor["fes"]) == {"TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA"}
+    for muscle, fes in tremor["fes"].items():
+        assert fes["mean_excitation"] <= 0.3, muscle
+
+
+def test_no_ringing_beyond_the_tremor_band(postural: RunResult) -> None:
+    """A loop pushed to its stability limit rings at 15-20 Hz, outside the 3-12 Hz metric (a PID
+    with kd = 0.45 s/rad reaches 96.5 % in band with 160 times the no-FES power above 12 Hz).
+    The tuned predictor stays within 10 times the no-FES power there (measured 4.5 times)."""
+    twin = postural.companions["no_fes"].timeseries
+    t = postural.timeseries["time"].to_numpy()
+    window = t >= postural.metrics["tremor"]["analysis_start_s"]
+    fs = 1.0 / (t[1] - t[0])
+
+    def high(df) -> float:
+        return band_power(np.degrees(df[f"q.{ELBOW}"].to_numpy()[window]), fs, (12.0, 100.0))[0]
+
+    assert high(postural.timeseries) <= 10.0 * high(twin)
+
+
+def test_predictor_beats_the_pid_baseline(postural: RunResult) -> None:
+    pid = run("tremor_postural_elbow", "pid")
+    assert postural.metrics["tremor"][ELBOW]["reduction_percent"] > pid.metrics["tremor"][ELBOW]["reduction_percent"] + 20.0
+
+
+def test_section_5_9_parameters_blow_the_effort_bar() -> None:
+    """k_C = 100 and the slow Lambda of section 5.9 suppress the tremor by chattering: the
+    command is bang-bang, the extensors' mean FES excitation is above the 0.3 bar."""
+    res = run("tremor_postural_elbow", "predictor_5_9")
+    fes = res.metrics["tremor"]["fes"]
+    assert max(f["mean_excitation"] for f in fes.values()) > 0.3
+
+
+@pytest.mark.parametrize("frequency_hz", [3.0, 9.0])
+def test_suppression_across_tremor_frequencies(frequency_hz: float) -> None:
+    """Not tuned to 5 Hz: >= 60 % at 3 and 9 Hz too (measured 99.3 % and 93.0 %), where the
+    PID baseline's gains amplify a 9 Hz tremor (measured -22 %)."""
+    res = run("tremor_postural_elbow", "predictor", [f"tremor.oscillatory_drive.frequency_hz={frequency_hz}"])
+    assert res.metrics["tremor"][ELBOW]["reduction_percent"] >= 60.0
+
+
+def test_kinetic_tremor_bars() -> None:
+    res = run("tremor_kinetic_elbow", "predictor", ["voluntary.hold_samples_hz=2.0"])
+    block = res.metrics["tremor"][ELBOW]
+    assert block["reduction_percent"] >= 50.0
+    assert block["voluntary_rms_error_deg"] <= 3.0
+    for muscle, fes in res.metrics["tremor"]["fes"].items():
+        assert fes["mean_excitation"] <= 0.3, muscle
