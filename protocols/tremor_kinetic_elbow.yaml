@@ -82,5 +82,21 @@ variants:
         h0: 0.001
       mapping:
         r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
+  # The chapter-2 chain (ASMC -> GRG -> backstepping, docs/asmc.md) on the elbow row of eq. 2.1
+  # (shoulder locked), section 2.5's elbow gains. Full state: it sees the true angles, speeds,
+  # activations, fiber lengths and tendon forces (not the noisy measured angle) and drives all
+  # six muscles; the tremor and voluntary drives add to its excitations.
+  asmc:
+    controller:
+      name: asmc
+      rate_hz: 1000.0
+      observes: full_state
+      params:
+        arm: nominal
+        nominal_muscle_model: thelen
+        c: {r_elbow_flex: 3.0}
+        p_alpha: 2.0
+        p_beta: 50.0
+        error_boundary: 0.017453292519943295  # 1 deg
 outputs:
   folder: runs/tremor_kinetic_elbow

@@ -85,5 +85,21 @@ variants:
       mapping:
         r_shoulder_elev: {agonists: [BIClong], antagonists: [TRIlong]}
         r_elbow_flex: {agonists: [BRA, BICshort], antagonists: [TRIlat, TRImed]}
+  # The chapter-2 chain (ASMC -> GRG -> backstepping, docs/asmc.md) on both joints, section 2.5's
+  # gains (elbow 3, shoulder 11 1/s). Full state: it sees the true angles, speeds, activations,
+  # fiber lengths and tendon forces (not the noisy measured angles) and drives all six muscles;
+  # the tremor and voluntary drives add to its excitations.
+  asmc:
+    controller:
+      name: asmc
+      rate_hz: 1000.0
+      observes: full_state
+      params:
+        arm: nominal
+        nominal_muscle_model: thelen
+        c: {r_shoulder_elev: 11.0, r_elbow_flex: 3.0}
+        p_alpha: 2.0
+        p_beta: 50.0
+        error_boundary: 0.017453292519943295  # 1 deg
 outputs:
   folder: runs/tremor_postural_arm26
