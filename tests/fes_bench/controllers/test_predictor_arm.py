@@ -16,7 +16,8 @@ Figures measured when these tests were written (full runs; the tests shorten som
   (55-95 deg) RMS y - r 3.73 deg; the unsaturated reference model alone lags r by 1.65 deg.
 * MIMO ``reachable`` (20 s): RMS after 2 s 0.09 deg (shoulder), 0.24 deg (elbow), unsaturated;
   with F = I (no decoupling) 3.1 / 2.4 deg, the shoulder command saturated 60 %.
-* Fig. 5.18 reference: settled RMS 0.93 deg (section 5.9), 0.14 deg (``tuned``), 0.57 deg (ASMC).
+* Fig. 5.18 reference: RMS after 1 s 0.93 deg (section 5.9), 0.14 deg (``tuned``), 0.57 deg
+  (ASMC); settling into 1 deg 10.0 s, 0 s, 1.21 s.
 """
 
 from __future__ import annotations
@@ -240,16 +241,22 @@ def test_millard_without_retuning() -> None:
 
 
 def test_predictor_against_asmc_on_fig_5_18() -> None:
-    """Bar 5 (Fig. 5.18): both settle and track -35 cos(pi t) + 70 deg; the predictor, tuned
-    for the arm and measuring only the angle, beats the full-state chapter-2 chain in RMS after
-    1 s (measured 0.14 against 0.57 deg; section 5.9's parameters give 0.93 deg)."""
-    results = {v: run("predictor_vs_asmc_elbow", variant=v) for v in (None, "tuned", "asmc")}
-    metric = {v: res.metrics[ELBOW] for v, res in results.items()}
-    for v, m in metric.items():
-        assert m["settling_time_s"] is not None, v
-        assert m["settled"]["rms_error_deg"] < 1.5, v
-    assert metric["tuned"]["settled"]["rms_error_deg"] < metric["asmc"]["settled"]["rms_error_deg"]
-    assert metric["tuned"]["settling_time_s"] < metric["asmc"]["settling_time_s"]
+    """Bar 5 (Fig. 5.18, ``predictor_vs_asmc_elbow``: the ASMC chain is the default, settling
+    band 1 deg): the predictor tuned for the arm, measuring only the angle, settles sooner and
+    tracks -35 cos(pi t) + 70 deg better than the full-state chapter-2 chain (RMS after 1 s
+    measured 0.14 against 0.57 deg); section 5.9's parameters track to 0.93 deg, their peaks
+    grazing 2.7 deg, so they never stay inside 1 deg."""
+    results = {v: run("predictor_vs_asmc_elbow", variant=v) for v in ("asmc", "predictor", "tuned")}
+
+    def after_1s(result: RunResult) -> float:
+        t = result.timeseries["time"].to_numpy()
+        return rms((deg(result, f"q.{ELBOW}") - deg(result, f"reference.{ELBOW}"))[t >= 1.0])
+
+    errors = {v: after_1s(res) for v, res in results.items()}
+    settling = {v: res.metrics[ELBOW]["settling_time_s"] for v, res in results.items()}
+    assert all(e < 1.5 for e in errors.values()), errors
+    assert settling["asmc"] is not None and settling["tuned"] is not None
+    assert errors["tuned"] < errors["asmc"] and settling["tuned"] < settling["asmc"]
 
 
 # --------------------------------------------------------------------------- MIMO, bar 6
