@@ -246,7 +246,7 @@ def test_predictor_against_asmc_on_fig_5_18() -> None:
     tracks -35 cos(pi t) + 70 deg better than the full-state chapter-2 chain (RMS after 1 s
     measured 0.14 against 0.57 deg); section 5.9's parameters track to 0.93 deg, their peaks
     grazing 2.7 deg, so they never stay inside 1 deg."""
-    results = {v: run("predictor_vs_asmc_elbow", variant=v) for v in ("asmc", "predictor", "tuned")}
+    results = {v or "asmc": run("predictor_vs_asmc_elbow", variant=v) for v in (None, "predictor", "tuned")}
 
     def after_1s(result: RunResult) -> float:
         t = result.timeseries["time"].to_numpy()
