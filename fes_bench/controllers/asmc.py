@@ -501,7 +501,9 @@ class _TwoLinkAsmc(Controller):
         self._k_initial = self._per_joint(p, "k_initial", 0.0)
         big_k_initial = np.asarray(p.get("big_k_initial", 0.0), dtype=float)
         if big_k_initial.ndim != 0 and big_k_initial.shape != (n, n):
-            raise ValueError(f"controller {self.name!r}: 'big_k_initial' must be a scalar or {n}x{n}; got {big_k_initial.tolist()}")
+            raise ValueError(
+                f"controller {self.name!r}: 'big_k_initial' must be a scalar or {n}x{n}; got {big_k_initial.tolist()}"
+            )
         self._big_k_initial = np.broadcast_to(big_k_initial, (n, n)).copy()
         self.dt = float(context.sample_time)
         self.asmc_state = AsmcState.zeros(n)
@@ -693,7 +695,9 @@ class AsmcController(_TwoLinkAsmc):
         self._anti_windup = bool(self.params.get("anti_windup", True))
         self._fiber_state = str(self.params.get("fiber_state", "measured"))
         if self._fiber_state not in FIBER_STATES:
-            raise ValueError(f"controller 'asmc': fiber_state = {self._fiber_state!r}; allowed: {', '.join(FIBER_STATES)}")
+            raise ValueError(
+                f"controller 'asmc': fiber_state = {self._fiber_state!r}; allowed: {', '.join(FIBER_STATES)}"
+            )
         # The chain inverts Thelen muscles (eqs. 2.25-2.32). A plant of another muscle model is
         # driven through Thelen nominal muscles only when the protocol says so explicitly.
         nominal_model = self.params.get("nominal_muscle_model", context.muscle_model)

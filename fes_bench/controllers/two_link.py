@@ -169,7 +169,9 @@ def _drift_and_gain(p: np.ndarray, q: np.ndarray, qdot: np.ndarray) -> tuple[np.
 
 
 @kernel
-def _reduced_drift_and_gain(p: np.ndarray, q: np.ndarray, qdot: np.ndarray, free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _reduced_drift_and_gain(
+    p: np.ndarray, q: np.ndarray, qdot: np.ndarray, free: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """(f, g) of the free joints ``free`` (model indices) with the other joint locked.
 
     Both free: eq. (2.2) of the whole arm. One free (j): the locked joint's constraint
