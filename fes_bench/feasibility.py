@@ -26,6 +26,7 @@ import numpy as np
 from scipy import optimize
 
 from arm_models.arm26 import ARM26_JOINTS, ARM26_MUSCLES, MomentArms
+from muscles.properties import P_MINIMUM_ACTIVATION
 
 if TYPE_CHECKING:
     from .config import Protocol
@@ -42,6 +43,7 @@ class HoldingCapacity:
         posture: (J,) rad.
         gravity_torque: (J,) N m the muscles must supply to hold the posture at rest.
         moment_arms: (M, J) m, OpenSim's sign.
+        mtu_length: (M,) m, musculotendon lengths at the posture.
         force_min, force_max: (M,) N, static tendon force at minimum and at full activation
             (equal for muscles that cannot be excited).
         max_torque, min_torque: (J,) N m, the largest and smallest net muscle moment at each
@@ -54,6 +56,7 @@ class HoldingCapacity:
     posture: np.ndarray
     gravity_torque: np.ndarray
     moment_arms: np.ndarray
+    mtu_length: np.ndarray
     force_min: np.ndarray
     force_max: np.ndarray
     max_torque: np.ndarray
@@ -92,7 +95,7 @@ class StaticArm:
         self._order = np.array([ARM26_MUSCLES.index(m) for m in self.muscles])
         self._jcols = np.array([ARM26_JOINTS.index(j) for j in self.joints])
         self._locked = dict(engine.arm.spec.locked_joints)
-        self._a_min = np.asarray(engine.muscles.params[:, 7], dtype=float)
+        self._a_min = np.asarray(engine.muscles.params[:, P_MINIMUM_ACTIVATION], dtype=float)
 
     def _posture(self, posture: Mapping[str, float] | Sequence[float] | np.ndarray) -> np.ndarray:
         if isinstance(posture, Mapping):
@@ -155,6 +158,7 @@ class StaticArm:
             posture=q,
             gravity_torque=g,
             moment_arms=r,
+            mtu_length=lmt,
             force_min=f_min,
             force_max=f_max,
             max_torque=hi,

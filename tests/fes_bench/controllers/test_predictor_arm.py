@@ -80,8 +80,7 @@ def test_capacity_of_one_joint_is_the_box_formula(millard_arm: StaticArm) -> Non
     np.testing.assert_array_equal(c.force_min[fixed], c.force_max[fixed])
     # the static tendon force grows with activation (what makes the box [F(a_min), F(1)] exact)
     muscles = millard_arm.engine.muscles
-    lengths = millard_arm._arms.at(np.array([0.0, math.radians(90.0)]))[0][millard_arm._order]
-    forces = np.array([muscles.equilibrium(np.full(6, a), lengths).tendon_force for a in np.linspace(0.01, 1, 12)])
+    forces = np.array([muscles.equilibrium(np.full(6, a), c.mtu_length).tendon_force for a in np.linspace(0.01, 1, 12)])
     assert np.all(np.diff(forces, axis=0) >= -1e-9)
 
 
