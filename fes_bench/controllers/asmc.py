@@ -347,7 +347,7 @@ def chain_kernel(
     f_min: np.ndarray, f_max: np.ndarray, isometric: bool, w1: np.ndarray, w2: np.ndarray,
     force_tolerance: float, max_iterations: int, direction: int,
     f_prev: np.ndarray, bs_gains: np.ndarray, cross: float, a_d_prev: np.ndarray, started: bool,
-    anti_windup: bool, dt: float, bs_out: np.ndarray, flags: np.ndarray,
+    anti_windup: bool, dt: float, bs_out: np.ndarray, flags: np.ndarray, record: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool, int, np.ndarray, int]:
     """One sample of the chapter-2 chain, compiled end to end.
 
@@ -355,7 +355,8 @@ def chain_kernel(
     ``ForceDistribution.solve`` -> ``BacksteppingLaw.step`` (with the anti-windup rule of
     ``AsmcController``), in one call so that a 1 kHz controller pays one dispatch.
     Returns ``(u, s, k_new, big_k_new, u_prev_new, fallback, grg_status, forces,
-    grg_iterations)``; ``bs_out``/``flags`` receive the backstepping outputs. ``q``, ``qd``
+    grg_iterations)``; ``bs_out``/``flags`` receive the backstepping outputs and ``record``
+    the recorded internals in ``AsmcController.internal_names`` order. ``q``, ``qd``
     and ``arms`` (M, 2) cover both model joints (a locked one at its angle, speed 0);
     ``free`` lists the controlled ones (model indices), the order of ``r`` and the gains.
     """
@@ -418,6 +419,23 @@ def chain_kernel(
         bs_gains[:, 0].copy(), bs_gains[:, 1].copy(), bs_gains[:, 2].copy(), bs_gains[:, 3].copy(),
         cross, bs_out, flags,
     )
+    # s, tau, k_hat, K_hat (row-major), fallback, GRG iterations and status, F_d, a_d, l_d
+    o = 0
+    for j in range(nj):
+        record[o + j] = s[j]
+        record[o + nj + j] = u[j]
+        record[o + 2 * nj + j] = k_new[j]
+        for k in range(nj):
+            record[o + 3 * nj + j * nj + k] = big_new[j, k]
+    o = 3 * nj + nj * nj
+    record[o] = 1.0 if fallback else 0.0
+    record[o + 1] = iterations
+    record[o + 2] = status
+    o += 3
+    for i in range(n_m):
+        record[o + i] = forces[i]
+        record[o + n_m + i] = bs_out[i, 1]
+        record[o + 2 * n_m + i] = bs_out[i, 2]
     return u, s, k_new, big_new, u_next, fallback, status, forces, iterations
 
 
@@ -487,6 +505,8 @@ class _TwoLinkAsmc(Controller):
             )
         self.free_joints = free
         self._state_index = np.array([free.index(j) for j in self.model_joints])
+        # Observation.q_all is already (shoulder, elbow): no copy into the model-order vector
+        self._state_identity = len(free) == 2 and tuple(free) == self.arm_joints
         self.arm = self._arm_parameters(p.get("arm", "nominal"))
         self.gains = AsmcGains.create(
             n,
@@ -580,6 +600,8 @@ class _TwoLinkAsmc(Controller):
         """(q, qd) of both model joints (shoulder, elbow), a locked one at its angle, speed 0."""
         if obs.q_all is None or obs.qdot_all is None:
             raise ValueError(f"controller {self.name!r} observes the full state; Observation.q_all/qdot_all are missing")
+        if self._state_identity:
+            return np.ascontiguousarray(obs.q_all, dtype=float), np.ascontiguousarray(obs.qdot_all, dtype=float)
         q = self._q_locked.copy()
         qd = np.zeros(2)
         q[self._free_model] = obs.q_all[self._state_index]
@@ -750,6 +772,16 @@ class AsmcController(_TwoLinkAsmc):
         ]))
         self._last_status = -1
         self._last_bs = None
+        # the compiled step's constant arguments, gathered once (a 1 kHz loop pays per lookup)
+        dist, law, gains = self.distribution, self.law, self.gains
+        self._arm_packed = self.arm.packed
+        self._gain_args = (gains.packed, gains.big_k_min, gains.big_k_max, gains.dead_zone)
+        self._grg_args = (law.muscles.params, dist.f_min, dist.f_max, self._isometric_bounds, dist.w1, dist.w2,
+                          dist.force_tolerance, dist.max_iterations, DIRECTIONS[dist.direction])
+        self._bs_args = (self._bs_gains, law.cross_coupling)
+        self._ref_identity = bool(np.array_equal(self._ref_index, np.arange(len(context.joints))))
+        self._flags = np.empty(n, dtype=np.int64)
+        self._record = np.full(len(self.internal_names()), np.nan)
 
     def _moment_arm_function(self, context: ControllerContext) -> MomentArmFunction:
         fn = context.extras.get("moment_arms")
@@ -780,28 +812,28 @@ class AsmcController(_TwoLinkAsmc):
         if obs.activation is None or obs.fiber_length is None:
             raise ValueError("controller 'asmc' observes the full state; Observation.activation/fiber_length are missing")
         q, qd = self._state(obs)
-        i = self._ref_index
         lmt, arms = self.moment_arms(q)
-        st, bs, dist, law = self.asmc_state, self.bs_state, self.distribution, self.law
+        st, bs = self.asmc_state, self.bs_state
         lf = np.ascontiguousarray(obs.fiber_length, dtype=float)
         if self._fiber_state == "tendon_force":
             if obs.tendon_force is None:
                 raise ValueError("controller 'asmc': fiber_state 'tendon_force' needs Observation.tendon_force")
             measured, lf = lf, np.empty(self._n_muscles)
-            fiber_length_from_force(law.muscles.params, np.ascontiguousarray(obs.tendon_force, dtype=float),
+            fiber_length_from_force(self.law.muscles.params, np.ascontiguousarray(obs.tendon_force, dtype=float),
                                     np.ascontiguousarray(lmt, dtype=float), measured, lf)
+        if self._ref_identity:
+            r, rd, rdd = ref.r, ref.rdot, ref.rddot
+        else:
+            i = self._ref_index
+            r, rd, rdd = ref.r[i], ref.rdot[i], ref.rddot[i]
         bs_out = np.empty((self._n_muscles, 6))
-        flags = np.empty(self._n_muscles, dtype=np.int64)
         u, s, k_new, big_new, u_next, fallback, status, forces, iterations = chain_kernel(
-            self.arm.packed, q, qd, self._free_model, ref.r[i], ref.rdot[i], ref.rddot[i],
-            self.gains.packed, self.gains.big_k_min, self.gains.big_k_max, self.gains.dead_zone,
+            self._arm_packed, q, qd, self._free_model, r, rd, rdd, *self._gain_args,
             st.k_hat, st.big_k_hat, st.u_prev,
             np.ascontiguousarray(arms, dtype=float), np.ascontiguousarray(lmt, dtype=float),
-            lf, np.ascontiguousarray(obs.activation, dtype=float),
-            law.muscles.params, dist.f_min, dist.f_max, self._isometric_bounds, dist.w1, dist.w2,
-            dist.force_tolerance, dist.max_iterations, DIRECTIONS[dist.direction],
-            self.f_prev, self._bs_gains, law.cross_coupling, bs.a_d, bs.started,
-            self._anti_windup, self.dt, bs_out, flags,
+            lf, np.ascontiguousarray(obs.activation, dtype=float), *self._grg_args,
+            self.f_prev, *self._bs_args, bs.a_d, bs.started, self._anti_windup, self.dt,
+            bs_out, self._flags, self._record,
         )
         self.asmc_state = AsmcState(k_new, big_new, u_next)
         self._last = AsmcOutput(u, s, self.asmc_state, bool(fallback))
@@ -825,10 +857,7 @@ class AsmcController(_TwoLinkAsmc):
     def internal_values(self) -> np.ndarray:
         if self._last_bs is None:
             return np.full(len(self.internal_names()), np.nan)
-        return np.concatenate((
-            super().internal_values(), (float(self._grg_iterations[-1]), float(self._last_status)),
-            self.f_prev, self._last_bs[:, 1], self._last_bs[:, 2],
-        ))
+        return self._record.copy()  # filled by the compiled chain step
 
     def metrics(self) -> Mapping[str, Any]:
         its = np.asarray(self._grg_iterations, dtype=float)
