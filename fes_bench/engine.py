@@ -48,7 +48,10 @@ import muscles as _muscles
 from muscles._jit import invalidate_stale_caches
 
 _HERE = _os.path.dirname(_os.path.abspath(__file__))
-invalidate_stale_caches([_HERE], [_HERE, _os.path.dirname(_os.path.abspath(_muscles.__file__))])
+# The compiled kernels of this package (engine, runner, controllers) inline the muscle kernels.
+invalidate_stale_caches([_HERE, _os.path.join(_HERE, "controllers")],
+                        [_os.path.dirname(_os.path.abspath(_muscles.__file__)),
+                         *(_os.path.join(_HERE, f) for f in ("engine.py", "mujoco_ffi.py", "runner.py"))])
 
 # Quantities recorded per muscle, in column order.
 MUSCLE_SIGNALS = ("excitation", "activation", "fiber_length", "tendon_force", "mtu_length", "mtu_velocity")

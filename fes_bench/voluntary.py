@@ -161,7 +161,15 @@ class VoluntaryDrive:
         if cfg.mode == "hold_posture":
             step = max(1, int(round(1.0 / cfg.hold_samples_hz / h)))
             ks = np.unique(np.r_[np.arange(0, t.size, step), t.size - 1])
-            samples = np.array([hold_excitations(engine, targets[k]) for k in ks])
+            geometry = _Geometry(engine)
+            cache: dict[bytes, np.ndarray] = {}
+            rows = []
+            for k in ks:  # a held posture is solved once, not at every sample
+                key = targets[k].tobytes()
+                if key not in cache:
+                    cache[key] = hold_excitations(engine, targets[k], geometry)
+                rows.append(cache[key])
+            samples = np.array(rows)
             for i in range(n):
                 ff[:, i] = np.interp(np.arange(t.size), ks, samples[:, i])
         elif cfg.mode == "feedforward":
@@ -212,7 +220,19 @@ class VoluntaryDrive:
         return u + self.pos @ np.maximum(v, 0.0) + self.neg @ np.maximum(-v, 0.0)
 
 
-def hold_excitations(engine: "Engine", q: np.ndarray) -> np.ndarray:
+class _Geometry:
+    """The plant's gravity and moment-arm evaluators, built once for many postures."""
+
+    def __init__(self, engine: "Engine"):
+        import mujoco
+
+        from arm_models.arm26 import MomentArms
+
+        self.data = mujoco.MjData(engine.model)
+        self.moment_arms = MomentArms(engine.arm.spec)
+
+
+def hold_excitations(engine: "Engine", q: np.ndarray, geometry: _Geometry | None = None) -> np.ndarray:
     """Minimum-effort activations holding posture ``q`` (free joints, rad) against gravity.
 
     Static optimisation: minimise sum a_i^2 subject to sum_i r_ij F_i(a_i) = G_j(q) for every
@@ -223,17 +243,19 @@ def hold_excitations(engine: "Engine", q: np.ndarray) -> np.ndarray:
     """
     import mujoco
 
-    from arm_models.arm26 import ARM26_JOINTS, MomentArms
+    from arm_models.arm26 import ARM26_JOINTS
 
+    geometry = geometry or _Geometry(engine)
     m = engine.model
-    d = mujoco.MjData(m)
+    d = geometry.data
     d.qpos[engine._qadr] = q
+    d.qvel[:] = 0.0
     mujoco.mj_forward(m, d)
     gravity = d.qfrc_bias[engine._dadr].copy()  # generalized force the muscles must supply
     full = np.array([engine.arm.spec.locked_joints.get(j, 0.0) for j in ARM26_JOINTS])
     for i, j in enumerate(engine.joint_names):
         full[ARM26_JOINTS.index(j)] = q[i]
-    lengths, arms = MomentArms(engine.arm.spec).at(full)
+    lengths, arms = geometry.moment_arms.at(full)
     lmt = lengths.copy()
     r = arms[:, [ARM26_JOINTS.index(j) for j in engine.joint_names]].copy()  # (M, J), OpenSim sign
     muscles = engine.muscles

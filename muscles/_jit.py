@@ -27,22 +27,26 @@ def kernel(fn: F) -> F:
     return _numba.njit(cache=True, nogil=True, fastmath=False)(fn)  # type: ignore[return-value]
 
 
-def invalidate_stale_caches(cache_dirs: list[str], source_dirs: list[str]) -> None:
-    """Drop numba's on-disk caches in ``cache_dirs`` when any source in ``source_dirs`` changed.
+def invalidate_stale_caches(cache_dirs: list[str], sources: list[str]) -> None:
+    """Drop numba's on-disk caches in ``cache_dirs`` when any of ``sources`` changed.
 
     numba re-validates a cached function only against its own file, not against the
-    kernels it inlines from other modules; a fingerprint of every source file involved,
-    kept next to the caches, closes that gap.
+    kernels it inlines from other modules; a fingerprint of every source involved (files, or
+    directories meaning their ``.py`` files), kept next to the caches, closes that gap.
     """
     import hashlib
     import os
 
+    files: list[str] = []
+    for src in sources:
+        if os.path.isdir(src):
+            files += [os.path.join(src, n) for n in sorted(os.listdir(src)) if n.endswith(".py")]
+        else:
+            files.append(src)
     digest = hashlib.sha256()
-    for d in sorted(source_dirs):
-        for name in sorted(os.listdir(d)):
-            if name.endswith(".py"):
-                with open(os.path.join(d, name), "rb") as fh:
-                    digest.update(name.encode() + b"\0" + fh.read())
+    for path in sorted(files):
+        with open(path, "rb") as fh:
+            digest.update(os.path.basename(path).encode() + b"\0" + fh.read())
     stamp = digest.hexdigest()
     for d in cache_dirs:
         cache = os.path.join(d, "__pycache__")
