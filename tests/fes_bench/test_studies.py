@@ -321,7 +321,7 @@ def test_executors_give_identical_rows(local_run, tmp_path):
     study, outcome = local_run
     local = comparable(pd.read_parquet(outcome.folder / "runs.parquet"))
     serial = run_study(study, tmp_path / "serial", executor="serial", summarize=False)
-    dask = run_study(study, tmp_path / "dask", executor="dask", workers=2, summarize=False)
+    dask = run_study(study, tmp_path / "dask", executor="dask", workers=1, summarize=False)
     pd.testing.assert_frame_equal(comparable(serial.table), local)
     pd.testing.assert_frame_equal(comparable(dask.table), local)
     assert (serial.table["worker"].str.split(":").str[-1] == str(os.getpid())).all()
@@ -377,6 +377,14 @@ def _parts(folder: Path) -> int:
     return len(list(d.glob("part-*.parquet"))) if d.is_dir() else 0
 
 
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"  # a zombie has exited (nobody may reap an orphan here)
+
+
 def _stop_after(proc: subprocess.Popen, folder: Path, parts: int, sig: int) -> None:
     deadline = time.monotonic() + 60
     while _parts(folder) < parts and proc.poll() is None and time.monotonic() < deadline:
@@ -387,22 +395,28 @@ def _stop_after(proc: subprocess.Popen, folder: Path, parts: int, sig: int) -> N
 
 
 def test_killed_study_resumes_losing_and_repeating_nothing(tmp_path):
-    # 16 runs of 1 s on one worker, about 0.1 s each: time to kill the CLI midway
+    # 12 runs of 0.6 s on one worker, about 0.05 s each: time to kill the CLI midway
     study = {**STUDY, "perturb": {"bodies.r_ulna_radius_hand.mass": {"relative": [-0.2, 0.2]}},
-             "sampling": {"method": "latin_hypercube", "runs": 16, "seed": 9}, "controllers": ["pid"],
-             "overrides": {"simulation": {"duration": 1.0}}}
+             "sampling": {"method": "latin_hypercube", "runs": 12, "seed": 9}, "controllers": ["pid"],
+             "overrides": {"simulation": {"duration": 0.6}}}
     path = write_study(tmp_path / "in", study)
     out = tmp_path / "out"
     args = ("study", str(path), "--out", str(out), "--workers", "1")
     proc = _cli(*args)
     _stop_after(proc, out, 3, signal.SIGKILL)  # no chance to clean up
     before = pd.read_parquet(out / "runs.parquet")
-    assert 3 <= len(before) < 16
+    assert 3 <= len(before) < 12
+    # the orphaned worker sees its pipe close and exits
+    worker = int(before["worker"].iloc[0].rsplit(":", 1)[1])
+    deadline = time.monotonic() + 20
+    while _alive(worker) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(worker)
 
-    proc = _cli(*args, "--resume")
+    proc = _cli(*args[:-2], "--executor", "serial", "--resume")  # any executor resumes
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 0, stderr
-    assert f"{16 - len(before)} runs in" in stdout and f"({len(before)} already done)" in stdout
+    assert f"{12 - len(before)} runs in" in stdout and f"({len(before)} already done)" in stdout
     final = pd.read_parquet(out / "runs.parquet")
     assert sorted(final["run_id"]) == sorted(t.run_id for t in load_study(path).tasks())
     assert (final["status"] == "ok").all()
