@@ -37,6 +37,8 @@ TREMOR_MODELS: Registry[type["TremorModel"]] = Registry("tremor model")
 TREMOR_NODE = Annotated[Any, Tagged("tremor model", TREMOR_MODELS.get, TREMOR_MODELS.names)]
 
 FLEXORS = ("BRA", "BIClong", "BICshort")
+#: Upper edge of the "above the tremor band" power figure (Hz).
+HIGH_BAND_TOP_HZ = 100.0
 EXTENSORS = ("TRIlat", "TRImed", "TRIlong")
 
 
@@ -308,12 +310,17 @@ def tremor_metrics(protocol: "Protocol", df, joints: Sequence[str], twin_df) -> 
     for j in target_joints:
         q = np.degrees(df[f"q.{j}"].to_numpy()[sel])
         power, peak, _, _ = band_power(q, fs, band)
+        above = (band[1], min(HIGH_BAND_TOP_HZ, 0.45 * fs))
         block: dict[str, Any] = {"band_power_deg2": power, "peak_frequency_hz": peak,
                                  "peak_to_peak_deg": peak_to_peak(q, fs, band),
-                                 "mean_angle_deg": float(np.mean(q))}
+                                 "mean_angle_deg": float(np.mean(q)),
+                                 # power above the tremor band: a controller must not trade
+                                 # tremor for faster ringing the band does not see
+                                 "above_band_power_deg2": band_power(q, fs, above)[0]}
         if twin_df is not None:
             q0 = np.degrees(twin_df[f"q.{j}"].to_numpy()[sel])
             p0, peak0, _, _ = band_power(q0, fs, band)
+            block["no_fes_above_band_power_deg2"] = band_power(q0, fs, above)[0]
             block["no_fes_band_power_deg2"] = p0
             block["no_fes_peak_to_peak_deg"] = peak_to_peak(q0, fs, band)
             block["no_fes_peak_frequency_hz"] = peak0

@@ -41,8 +41,11 @@ class LoopMapping:
     antagonists: tuple[str, ...] = ()
 
 
-DEFAULT_LOOP_MAPPING = {"r_elbow_flex": LoopMapping(("BRA", "BIClong", "BICshort"), ("TRIlat", "TRImed", "TRIlong")),
-                        "r_shoulder_elev": LoopMapping(("BIClong", "BICshort"), ("TRIlong",))}
+#: The posture loop's default muscle groups: the elbow through its monoarticular muscles, the
+#: shoulder through BIClong against TRIlong (in Arm26 BICshort depresses the shoulder above ~8 deg
+#: elevation, so it is no elevator).
+DEFAULT_LOOP_MAPPING = {"r_elbow_flex": LoopMapping(("BRA",), ("TRIlat", "TRImed")),
+                        "r_shoulder_elev": LoopMapping(("BIClong",), ("TRIlong",))}
 
 
 @dataclass(frozen=True)

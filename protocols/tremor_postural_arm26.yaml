@@ -1,6 +1,6 @@
 name: tremor_postural_arm26
 description: >-
-  Postural tremor of the whole arm: both joints free, the patient holds shoulder elevation 20 deg
+  Postural tremor of the whole arm: both joints free, the patient holds shoulder elevation 10 deg
   and elbow 90 deg with static holding excitations and a slow voluntary loop (100 ms delay); a
   5 Hz oscillatory drive alternates between the flexors (BRA, BIClong, BICshort) and the extensors
   (TRIlat, TRImed, TRIlong), and through the biarticular BIClong and TRIlong it shakes the shoulder
@@ -9,7 +9,7 @@ model:
   muscle_model: thelen
   initial_posture:
     units: deg
-    angles: {r_shoulder_elev: 20.0, r_elbow_flex: 90.0}
+    angles: {r_shoulder_elev: 10.0, r_elbow_flex: 90.0}
   initial_activation: excitation
 simulation:
   duration: 10.0
@@ -18,7 +18,7 @@ simulation:
 reference:
   r_shoulder_elev:
     units: deg
-    signal: {constant: {value: 20.0}}
+    signal: {constant: {value: 10.0}}
   r_elbow_flex:
     units: deg
     signal: {constant: {value: 90.0}}
