@@ -291,11 +291,11 @@ class LocalExecutor(Executor):
                 except OSError:  # the worker died: its sentinel reports it
                     return
 
-        for w in self._workers:
-            feed(w)
-        while any(w.queue for w in self._workers):
+        while groups or any(w.queue for w in self._workers):
             if should_stop is not None and should_stop():
                 return
+            for w in self._workers:  # idle ones: at the start, and replacements of dead workers
+                feed(w)
             busy = [w for w in self._workers if w.queue]
             if not wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=0.25):
                 continue

@@ -328,6 +328,26 @@ def test_executors_give_identical_rows(local_run, tmp_path):
     assert not (local["controller"].isna()).any()
 
 
+def test_a_lost_worker_loses_only_its_runs_in_flight(local_run):
+    from fes_bench.studies_exec import LocalExecutor
+
+    study, outcome = local_run
+    tasks = [t for t in study.tasks() if t.params["muscles.*.max_isometric_force"] == 700.0]
+    rows: list[dict] = []
+    with LocalExecutor(1) as ex:
+        for got in ex.run(tasks):
+            if not rows:
+                os.kill(int(got[0]["worker"].rsplit(":", 1)[1]), signal.SIGKILL)  # mid-run of the next
+            rows += got
+    assert sorted(r["run_id"] for r in rows) == sorted(t.run_id for t in tasks)  # each exactly once
+    assert all(r["status"] == "ok" for r in rows) and len({r["worker"] for r in rows}) == 2
+    # the retried run gives the same numbers as on the study's own workers
+    recorded = pd.read_parquet(outcome.folder / "runs.parquet").set_index("run_id")
+    again = pd.DataFrame(rows).set_index("run_id")
+    cols = [c for c in again.columns if c.startswith(("metric.", "param."))]
+    pd.testing.assert_frame_equal(again[cols], recorded.loc[again.index, cols], check_dtype=False)
+
+
 def test_rerunning_into_a_used_folder_needs_resume(local_run):
     from fes_bench.studies_store import StudyMismatch
 
