@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar, Mapping, NamedTuple
 
 import numpy as np
 
@@ -50,9 +50,9 @@ class ControllerContext:
     extras: Mapping[str, Any] = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class Observation:
-    """One sample of what the controller measures.
+class Observation(NamedTuple):
+    """One sample of what the controller measures (immutable; a NamedTuple: built every
+    controller period, so it must be cheap).
 
     ``q`` is always present (measured angles of the controlled joints, rad, after the sensor
     model). The full-state fields are ``None`` for output-feedback controllers.
@@ -71,8 +71,7 @@ class Observation:
     excitation: np.ndarray | None = None
 
 
-@dataclass(frozen=True)
-class ReferenceSample:
+class ReferenceSample(NamedTuple):
     """Desired angle (rad) of each controlled joint and its first two time derivatives."""
 
     r: np.ndarray
