@@ -621,6 +621,20 @@ class StudyOutcome:
     interrupted: bool = False
 
 
+def code_fingerprint() -> str:
+    """A hash of the simulation packages' sources (``muscles``, ``arm_models``, ``fes_bench``)."""
+    import arm_models
+    import muscles
+
+    h = hashlib.sha256()
+    for pkg in (muscles, arm_models, sys.modules[__package__]):
+        root = Path(pkg.__file__).parent
+        for f in sorted(root.rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def run_study(study: Study, out: str | Path, executor: Any = "local", workers: int | None = None,
               resume: bool = False, progress: bool = False, should_stop: Callable[[], bool] | None = None,
               summarize: bool = True) -> StudyOutcome:
@@ -646,15 +660,19 @@ def run_study(study: Study, out: str | Path, executor: Any = "local", workers: i
     if existing and not resume:
         raise StudyMismatch(f"{store.path} already holds {len(existing)} runs; pass --resume to continue "
                             "that study or choose another --out")
+    code = code_fingerprint()
     if resume and meta_path.is_file():
-        old = json.loads(meta_path.read_text()).get("fingerprint")
-        if old != fingerprint:
+        old_meta = json.loads(meta_path.read_text())
+        if old_meta.get("fingerprint") != fingerprint:
             raise StudyMismatch(f"{folder} holds runs of a different study (the study file, its --set values or "
                                 "the base protocol changed); choose another --out")
+        if existing and old_meta.get("code") != code:
+            print(f"warning: the simulation code changed since the runs in {folder} were recorded; resumed runs "
+                  "may not be comparable with them", file=sys.stderr)
     elif resume and existing:
         raise StudyMismatch(f"{folder} has runs but no study.json; cannot check they belong to this study")
     folder.mkdir(parents=True, exist_ok=True)
-    meta = study.describe() | {"fingerprint": fingerprint, "tasks": len(tasks)}
+    meta = study.describe() | {"fingerprint": fingerprint, "code": code, "tasks": len(tasks)}
     meta_path.write_text(json.dumps(meta, indent=2, default=str) + "\n")
     pending = [t for t in tasks if t.run_id not in existing]
     skipped = len(tasks) - len(pending)

@@ -348,7 +348,7 @@ def test_a_lost_worker_loses_only_its_runs_in_flight(local_run):
     pd.testing.assert_frame_equal(again[cols], recorded.loc[again.index, cols], check_dtype=False)
 
 
-def test_rerunning_into_a_used_folder_needs_resume(local_run):
+def test_rerunning_into_a_used_folder_needs_resume(local_run, capsys):
     from fes_bench.studies_store import StudyMismatch
 
     study, outcome = local_run
@@ -356,6 +356,12 @@ def test_rerunning_into_a_used_folder_needs_resume(local_run):
         run_study(study, outcome.folder, executor="serial")
     again = run_study(study, outcome.folder, executor="serial", resume=True, summarize=False)
     assert again.ran == 0 and again.skipped == 12
+    assert "warning" not in capsys.readouterr().err
+    meta_path = outcome.folder / "study.json"
+    meta = json.loads(meta_path.read_text())
+    meta_path.write_text(json.dumps({**meta, "code": "older code"}))
+    run_study(study, outcome.folder, executor="serial", resume=True, summarize=False)
+    assert "simulation code changed" in capsys.readouterr().err
     changed = load_study(Path(study.source), ["overrides.simulation.duration=0.2"])
     with pytest.raises(StudyMismatch, match="different study"):
         run_study(changed, outcome.folder, executor="serial", resume=True)
