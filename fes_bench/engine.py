@@ -390,6 +390,21 @@ class Engine:
             raise SimulationDiverged(self.time, self._describe(status, index))
         return nsteps + (1 if excitation.shape[0] > nsteps else 0)
 
+    def kernel_arguments(self) -> tuple:
+        """``(addr, idx, params, state, no_torque, limits)`` for callers that fuse their own
+        per-period work with ``_advance`` in one compiled call (the runner's fast path); they
+        must report back through ``finish_advance``."""
+        if not self._ready:
+            raise RuntimeError("call reset() before advance()")
+        return self._addr, self._idx, self._params, self._state, self._no_torque, self._limits
+
+    def finish_advance(self, steps: int, status: int, index: int) -> None:
+        """Account for ``steps`` steps taken by a fused ``_advance`` call (raises on divergence)."""
+        self.time += steps * self.model.opt.timestep
+        self.data.time = self.time
+        if status != 0:
+            raise SimulationDiverged(self.time, self._describe(status, index))
+
     def _describe(self, status: int, index: int) -> str:
         if status in (_BAD_Q, _BAD_QDOT):
             j = self.joint_names[index]

@@ -24,6 +24,7 @@ from .config import Protocol
 from .controllers import CONTROLLERS, Controller, ControllerContext, Observation, ReferenceSample
 from .controllers.base import OBSERVES_FULL_STATE
 from .engine import Engine
+from .engine import _advance as _engine_advance
 from .metrics import effort_metrics, total_variation_rate, tracking_metrics
 from .plant import build_engine
 from .schema import Problems, convert_dataclass
@@ -143,6 +144,18 @@ def _combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes
             requested[row, i] = x
             applied[row, i] = min(max(x, 0.0), 1.0)
     return applied_cmd
+
+
+@numba.njit(cache=True, nogil=True)
+def _combine_advance(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
+                     addr, idx, params, state, no_torque, h, t0, out, limits, y, meas_log):
+    """``_combine`` then the engine's ``_advance`` over the period, in one compiled call."""
+    applied_cmd = _combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
+    for row in range(k, stop):
+        meas_log[row, :] = y
+    status, steps, index = _engine_advance(addr, idx, params, state, applied[k:stop], no_torque, n, h, t0, out, k,
+                                           limits, 1)
+    return status, steps, index, applied_cmd
 
 
 class _TrueAngles:
@@ -275,8 +288,19 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
     history = _TrueAngles(out, qcols, engine, jidx)
     report_every = max(1, nsteps // 200)
     full = None
-    int_names: tuple[str, ...] | None = None
-    int_log = None
+    int_state: dict[str, Any] = {}
+
+    def _record_internals(ctrl: Controller, k: int, stop: int) -> None:
+        log = int_state.get("log")
+        if log is None:
+            names = tuple(ctrl.internal_names())
+            log = int_state["log"] = np.full((nsteps + 1, len(names)), np.nan)
+            for i, key in enumerate(names):
+                internals[key] = log[:, i]
+        if log.shape[1]:
+            log[k:stop] = ctrl.internal_values()
+
+    kargs = engine.kernel_arguments()
     qadr_ctrl = engine._qadr[jidx]
     ideal_sensor = sensor.ideal
     data_qpos = engine.data.qpos
@@ -306,6 +330,20 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
             if ctrl_kind == "muscle":
                 fes_log[k:stop] = open_loop_cmd[k:stop]
             _combine(_MODE_OTHER, zeros_m, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
+        elif torque is None:
+            # fast path: drive combination, logging and the physics steps in one compiled call
+            cmd = np.asarray(controller.compute(obs, ref), dtype=np.float64)
+            status, steps, index, applied_cmd = _combine_advance(
+                mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
+                *kargs[:5], h, engine.time, out, kargs[5], y, meas_log)
+            engine.finish_advance(steps, status, index)
+            _record_internals(controller, k, stop)
+            if progress is not None and (k // every) % report_every == 0:
+                progress(k / nsteps)
+            if observer is not None:
+                live.rows_done = stop
+                observer.update(live)
+            continue
         else:
             cmd = np.asarray(controller.compute(obs, ref), dtype=np.float64)
             applied_cmd = _combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
@@ -316,13 +354,7 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
                 tq[:] = tremor_torque[k:stop] + applied_cmd
         engine.advance(applied[k:stop], n, out, k, tq)
         meas_log[k:stop] = y
-        if int_names is None:
-            int_names = tuple(controller.internal_names())
-            int_log = np.full((nsteps + 1, len(int_names)), np.nan)
-            for i, key in enumerate(int_names):
-                internals[key] = int_log[:, i]
-        if int_names:
-            int_log[k:stop] = controller.internal_values()
+        _record_internals(controller, k, stop)
         if progress is not None and (k // every) % report_every == 0:
             progress(k / nsteps)
         if observer is not None:
