@@ -61,6 +61,7 @@ controller with a continuous-time stiff-solver solution.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping, NamedTuple, Sequence
@@ -285,6 +286,36 @@ class PredictorDesign:
     ) -> PredictorDesign:
         """Validate ``params`` (keys of ``DEFAULTS``) and build every matrix.
 
+        Designs are cached by their parameters (building one costs several matrix
+        exponentials; a study builds the same design hundreds of times). A design is read-only
+        apart from its per-period blob cache, so controllers may share it.
+
+        Raises:
+            ValueError: as ``build``.
+        """
+        try:
+            key = (json.dumps(params, sort_keys=True, default=_jsonable), float(sample_time), int(n_outputs), owner)
+        except (TypeError, ValueError):
+            key = None
+        if key is not None and key in _DESIGN_CACHE:
+            return _DESIGN_CACHE[key]
+        design = cls.build(params, sample_time, n_outputs, owner)
+        if key is not None:
+            if len(_DESIGN_CACHE) >= 64:
+                _DESIGN_CACHE.pop(next(iter(_DESIGN_CACHE)))
+            _DESIGN_CACHE[key] = design
+        return design
+
+    @classmethod
+    def build(
+        cls,
+        params: Mapping[str, Any],
+        sample_time: float,
+        n_outputs: int = 1,
+        owner: str = "predictor",
+    ) -> PredictorDesign:
+        """Validate ``params`` and build every matrix (uncached ``from_params``).
+
         Raises:
             ValueError: unknown key, missing ``h0``, wrong shape, non-Hurwitz polynomial,
                 bounds not containing the initial values, or a relative degree below 2.
@@ -463,6 +494,19 @@ class PredictorDesign:
             blob = _pack_blob(self, key)
             self._blobs[key] = blob
         return blob
+
+
+_DESIGN_CACHE: dict[tuple, PredictorDesign] = {}
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Mapping):
+        return dict(value)
+    if isinstance(value, tuple):
+        return list(value)
+    raise TypeError(f"not serialisable: {type(value).__name__}")
 
 
 def _pack_blob(d: PredictorDesign, dt: float) -> np.ndarray:
