@@ -10,10 +10,12 @@ call. Everything recorded ends up in one ``pandas.DataFrame``; ``fes_bench.resul
 
 from __future__ import annotations
 
+import dataclasses
 import fnmatch
 import math
 import time
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
 import numba
@@ -101,7 +103,10 @@ def make_controller(protocol: Protocol, engine: Engine) -> Controller:
         muscles=engine.muscle_names or tuple(engine.arm.muscle_names),
         sample_time=1.0 / c.rate_hz,
         command_kind=kind,
-        nominal=arm_spec(protocol.model, protocol.model.initial_posture.radians()),
+        # The controller's own model: Arm26 as published with the protocol's structure (locked
+        # joints, actuation), never the plant's parameter overrides (a study perturbs those).
+        nominal=arm_spec(dataclasses.replace(protocol.model, muscles=MappingProxyType({}), bodies=MappingProxyType({})),
+                         protocol.model.initial_posture.radians()),
         muscle_model=protocol.model.muscle_model,
         extras={"free_joints": engine.joint_names, "timestep": engine.timestep,
                 "locked_joints": dict(engine.arm.spec.locked_joints)},
@@ -109,7 +114,7 @@ def make_controller(protocol: Protocol, engine: Engine) -> Controller:
     return cls(params, context)
 
 
-_MODE_JOINT, _MODE_MUSCLE, _MODE_OTHER = 0, 1, 2
+_MODE_JOINT, _MODE_MUSCLE, _MODE_OTHER, _MODE_OPEN_LOOP = 0, 1, 2, 3
 
 
 @numba.njit(cache=True, nogil=True)
@@ -117,8 +122,8 @@ def _combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes
     """Command -> FES excitations -> total drive, clipped; logs filled for rows k:stop.
 
     ``mode`` 0: signed joint commands saturated to [-1, 1], split by the mapping matrices;
-    1: per-muscle excitations saturated to [0, 1]; 2: no FES term (open loop or torques).
-    Returns the applied (saturated) command.
+    1: per-muscle excitations saturated to [0, 1]; 2: joint torques (no FES term, the command
+    is logged); 3: open loop (commands already logged). Returns the applied (saturated) command.
     """
     nm = passive.shape[1]
     fes = np.zeros(nm)
@@ -136,8 +141,9 @@ def _combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes
     else:
         applied_cmd = cmd.copy()
     for row in range(k, stop):
-        if mode != 2:
+        if mode != 3:
             cmd_log[row, :] = applied_cmd
+        if mode < 2:
             fes_log[row, :] = fes
         for i in range(nm):
             x = passive[row, i] + vol[i] + fes[i]
@@ -329,7 +335,7 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
             cmd_log[k:stop] = open_loop_cmd[k:stop]
             if ctrl_kind == "muscle":
                 fes_log[k:stop] = open_loop_cmd[k:stop]
-            _combine(_MODE_OTHER, zeros_m, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
+            _combine(_MODE_OPEN_LOOP, zeros_m, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
         elif torque is None:
             # fast path: drive combination, logging and the physics steps in one compiled call
             cmd = np.asarray(controller.compute(obs, ref), dtype=np.float64)
