@@ -259,7 +259,6 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
     engine.reset({j: q0.get(j, 0.0) for j in engine.joint_names},
                  {j: qd0.get(j, 0.0) for j in engine.joint_names}, a0 if nm else 0.0)
 
-    loop0 = time.perf_counter()
     jidx = np.array([engine.joint_names.index(j) for j in joints], dtype=np.int64)
     qcols = 1 + jidx  # q columns start after time
     out = np.empty((nsteps + 1, len(engine.columns)))
@@ -306,12 +305,16 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
         if log.shape[1]:
             log[k:stop] = ctrl.internal_values()
 
-    kargs = engine.kernel_arguments()
     qadr_ctrl = engine._qadr[jidx]
     ideal_sensor = sensor.ideal
     data_qpos = engine.data.qpos
     mode = _MODE_JOINT if joint_to_muscles else (_MODE_MUSCLE if ctrl_kind == "muscle" else _MODE_OTHER)
     zeros_m = np.zeros(nm)
+    kargs = engine.kernel_arguments()
+    if open_loop_cmd is None and torque is None:  # load the fused kernel before the clock runs
+        _combine_advance(mode, np.zeros(ncmd), pos, neg, passive, zeros_m, requested, applied, cmd_log, fes_log,
+                         0, 0, 0, *kargs[:5], h, engine.time, out, kargs[5], np.zeros(len(joints)), meas_log)
+    loop0 = time.perf_counter()
     for k in range(0, nsteps, every):
         history.now = k
         n = min(every, nsteps - k)

@@ -34,10 +34,17 @@ tremor:
 sensors:
   noise_std: 0.05
   units: deg
+# The headline FES controller: the adaptive predictor tuned for tremor (docs/predictor.md,
+# "Tremor suppression"); the other controllers are variants (fes-bench run --variant NAME).
 controller:
-  name: pid
+  name: predictor
   rate_hz: 1000.0
-  params: {kp: 3.0, ki: 6.0, kd: 0.15}
+  params:
+    filter_polynomial: [1, 12, 54, 108, 81]
+    control_polynomial: [1, 9, 27, 27, 0]
+    gamma: 400000.0
+    k_c: 0.35
+    h0: 0.1
   mapping:
     r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
 metrics:
