@@ -311,9 +311,13 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
     mode = _MODE_JOINT if joint_to_muscles else (_MODE_MUSCLE if ctrl_kind == "muscle" else _MODE_OTHER)
     zeros_m = np.zeros(nm)
     kargs = engine.kernel_arguments()
+    ka0, ka1, ka2, ka3, ka4, ka5 = kargs
     if open_loop_cmd is None and torque is None:  # load the fused kernel before the clock runs
         _combine_advance(mode, np.zeros(ncmd), pos, neg, passive, zeros_m, requested, applied, cmd_log, fes_log,
                          0, 0, 0, *kargs[:5], h, engine.time, out, kargs[5], np.zeros(len(joints)), meas_log)
+    times = t.tolist()
+    advance = _combine_advance
+    compute = controller.compute
     loop0 = time.perf_counter()
     for k in range(0, nsteps, every):
         history.now = k
@@ -324,9 +328,10 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
             full = dict(q_all=engine.q, qdot_all=engine.qdot, activation=engine.activation.copy(),
                         fiber_length=engine.fiber_length.copy(), tendon_force=engine.tendon_force.copy(),
                         excitation=applied[k - 1].copy() if k else applied[0].copy())
-            obs = Observation(float(t[k]), y, applied_cmd.copy(), **full)
+            obs = Observation(times[k], y, applied_cmd, **full)
         else:
-            obs = Observation(float(t[k]), y, applied_cmd.copy())
+            # applied_cmd is a fresh array every period (never written in place): no copy
+            obs = Observation(times[k], y, applied_cmd)
         ref = ReferenceSample(r[k], rd[k], rdd[k])
         if k == 0:
             controller.reset(obs, ref)
@@ -341,10 +346,10 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
             _combine(_MODE_OPEN_LOOP, zeros_m, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
         elif torque is None:
             # fast path: drive combination, logging and the physics steps in one compiled call
-            cmd = np.asarray(controller.compute(obs, ref), dtype=np.float64)
-            status, steps, index, applied_cmd = _combine_advance(
+            cmd = np.asarray(compute(obs, ref), dtype=np.float64)
+            status, steps, index, applied_cmd = advance(
                 mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
-                *kargs[:5], h, engine.time, out, kargs[5], y, meas_log)
+                ka0, ka1, ka2, ka3, ka4, h, engine.time, out, ka5, y, meas_log)
             engine.finish_advance(steps, status, index)
             _record_internals(controller, k, stop)
             if progress is not None and (k // every) % report_every == 0:
