@@ -17,9 +17,15 @@ wrap objects are replaced by the surfaces in ``arm_models/data/arm26_wraps.json`
 - ``TRI`` (WrapCylinder on the humerus, r = 16 mm): used as is for TRIlong, TRIlat, TRImed
   (segment P4-P5) and BRA (P1-P2);
 - ``TRIlonghh`` (WrapEllipsoid) and ``TRIlongglen`` (WrapCylinder), which OpenSim chains on
-  TRIlong's P1-P2 segment: one fitted surface with a side site (``TRIlong_shoulder``);
-- ``BIClonghh`` (WrapEllipsoid, BIClong's P2-P3 segment): one fitted surface with a side site
-  (``BIClong_shoulder``).
+  TRIlong's P1-P2 segment: one fitted sphere on the humerus, ``TRIlong_shoulder`` (centre
+  (-5.8, -21.7, -12.4) mm, radius 19.1 mm) with side site ``TRIlong_shoulder_side``;
+- ``BIClonghh`` (WrapEllipsoid, BIClong's P2-P3 segment): one fitted cylinder on the humerus,
+  ``BIClong_shoulder`` (centre (-7.7, 11.0, -15.0) mm, radius 6.9 mm, axis (0.566, 0.458,
+  0.686)) with side site ``BIClong_shoulder_side``.
+
+The surrogates reproduce OpenSim's moment arms (RMS 0.44 mm TRIlong, 0.21 mm BIClong at the
+shoulder over -30..120 deg on OpenSim's 5 deg grid), not the humeral head's shape; they are
+smooth where OpenSim's own wrap solutions jump (docs/arm26_geometry.md).
 
 Each muscle drives its tendon through a gear-1 force actuator (force = ctrl, N, unlimited, no
 dynamics); MuJoCo's tendon force pulls when negative, so a muscle tension ``T`` is
@@ -402,7 +408,6 @@ def build_mjcf(spec: Arm26Spec, wraps: WrapSet | None = None) -> mjcf.RootElemen
     root.visual.map.znear = 0.01  # the model is ~0.6 m; default clipping is set for metres-to-tens
 
     bodies: dict[str, Any] = {"ground": root.worldbody}
-    joints_by_child = {j.child_body: j for j in osim.joints}
     pending = list(osim.joints)
     while pending:  # parents before children, whatever the file order
         joint = next(j for j in pending if j.parent_body in bodies)
@@ -429,7 +434,6 @@ def build_mjcf(spec: Arm26Spec, wraps: WrapSet | None = None) -> mjcf.RootElemen
         b = spec.bodies.get(joint.child_body)
         if b is not None:
             body.add("inertial", pos=b.mass_center, mass=b.mass, fullinertia=b.inertia)
-    del joints_by_child
 
     _add_bone_visuals(osim, bodies)
 
@@ -512,13 +516,38 @@ class CompiledArm:
     motor_ids: Mapping[str, int]
 
 
+_TEMPLATES: dict[tuple, mujoco.MjSpec] = {}
+
+
 def compile_model(spec: Arm26Spec, timestep: float = 0.001, wraps: WrapSet | None = None) -> mujoco.MjModel:
-    """Compile :func:`build_mjcf` to a ``mujoco.MjModel`` with the given physics step (s)."""
+    """Compile :func:`build_mjcf` to a ``mujoco.MjModel`` with the given physics step (s).
+
+    The MJCF of a structure (locked joints, actuation, wrap set, timestep) is built with
+    ``dm_control.mjcf`` once and kept as a ``mujoco.MjSpec`` template; each spec then sets its
+    bodies' inertial values on a copy of the template before compiling. Only those values
+    differ between specs of one structure (the muscle properties are not in the MJCF), so the
+    result equals compiling ``build_mjcf(spec)`` (tested), in ~1 ms instead of ~30 ms: robustness
+    studies compile one perturbed model per run.
+    """
     if not (math.isfinite(timestep) and timestep > 0.0):
         raise ValueError(f"timestep must be a positive number of seconds, got {timestep!r}")
-    root = build_mjcf(spec, wraps)
-    root.option.timestep = timestep
-    return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+    key = (tuple(sorted(spec.locked_joints.items())), spec.actuation, id(wraps) if wraps is not None else None,
+           float(timestep))
+    template = _TEMPLATES.get(key)
+    if template is None:
+        root = build_mjcf(spec, wraps)
+        root.option.timestep = timestep
+        template = mujoco.MjSpec.from_string(root.to_xml_string(), assets=root.get_assets())
+        if len(_TEMPLATES) > 32:
+            _TEMPLATES.clear()
+        _TEMPLATES[key] = template
+    edited = template.copy()
+    for name, body in spec.bodies.items():
+        b = edited.body(name)
+        b.mass = float(body.mass)
+        b.ipos = np.asarray(body.mass_center, dtype=float)
+        b.fullinertia = np.asarray(body.inertia, dtype=float)
+    return edited.compile()
 
 
 def compile_arm(spec: Arm26Spec, timestep: float = 0.001, wraps: WrapSet | None = None) -> CompiledArm:
