@@ -520,3 +520,19 @@ def compute_metrics(protocol: Protocol, df: pd.DataFrame, controller: Controller
     if extra:
         out[f"controller.{controller.name}"] = dict(extra)
     return out
+
+
+def warm_up() -> None:
+    """Load the compiled kernels now (numba's first use costs ~0.5 s in a fresh process).
+
+    Study workers call it while the parent prepares the study, so that the first run does
+    not pay for it.
+    """
+    from .config import protocol_from_tree
+
+    for model in ("thelen", "millard"):
+        tree = {"name": "warm_up", "simulation": {"duration": 0.002},
+                "model": {"muscle_model": model, "locked_joints": ["r_shoulder_elev"]},
+                "reference": {"r_elbow_flex": {"units": "deg", "signal": {"constant": {"value": 0.0}}}},
+                "controller": {"name": "pid", "mapping": {"r_elbow_flex": {"agonists": ["BRA"]}}}}
+        run_protocol(protocol_from_tree(tree))

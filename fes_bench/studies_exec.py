@@ -215,7 +215,9 @@ def _worker_main(conn: Any) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     warnings.filterwarnings("ignore", message=".*DISPLAY environment variable.*")
     warnings.filterwarnings("ignore", category=UserWarning, module="glfw")
-    import fes_bench.runner  # noqa: F401  (import the simulation stack before the first task)
+    import fes_bench.runner  # import the simulation stack before the first task
+
+    fes_bench.runner.warm_up()  # and load its compiled kernels, while the parent prepares the study
 
     try:
         conn.send(_READY)
