@@ -35,6 +35,7 @@ import numpy as np
 
 from ._jit import kernel
 from .activation import clamp_activation
+from .implicit import make_backward_euler_fiber_step
 from .base import (
     MuscleModel,
     O_ACTIVE_FIBER_FORCE,
@@ -339,51 +340,12 @@ def fiber_step(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float, h: fl
     return implicit_fiber_step(p, a, lf, lmt, vmt, h)
 
 
+_backward_euler = make_backward_euler_fiber_step(fiber_velocity)
+
+
 @kernel
 def implicit_fiber_step(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float, h: float) -> float:
-    lmin = p[T_MIN_FIBER_LENGTH]
-    lopt = p[P_OPTIMAL_FIBER_LENGTH]
-    tol = 1e-11 * lopt
-    v0 = fiber_velocity(p, a, lf, lmt, vmt)
-    if v0 == 0.0:
-        return lf
-    dx = 1e-7 * lopt if v0 > 0.0 else -1e-7 * lopt
-    slope = (fiber_velocity(p, a, lf + dx, lmt, vmt) - v0) / dx  # dv/dlf, < 0 when stable
-    gprime = 1.0 - h * slope
-    lo = -1e300
-    hi = 1e300
-    x_prev = lf
-    g_prev = -h * v0
-    if g_prev < 0.0:
-        lo = lf
-    else:
-        hi = lf
-    x = lf + h * v0 / gprime if gprime > 1e-3 else lf + h * v0
-    for _ in range(60):
-        if x <= lmin:
-            x = lmin
-        gx = x - lf - h * fiber_velocity(p, a, x, lmt, vmt)
-        if abs(gx) <= tol:
-            return x
-        if x == lmin and gx > 0.0:
-            return lmin  # the root lies at the floor: the fiber is held there
-        if gx < 0.0:
-            lo = max(lo, x)
-        else:
-            hi = min(hi, x)
-        denom = gx - g_prev
-        x_new = x - gx * (x - x_prev) / denom if denom != 0.0 else x
-        if x_new == x or not (lo < x_new < hi):
-            if lo > -1e299 and hi < 1e299:
-                x_new = 0.5 * (lo + hi)
-            else:
-                # no bracket yet: step on in the descent direction, doubling
-                x_new = x + 2.0 * (x - x_prev) if (x - x_prev) != 0.0 else x + h * v0
-        x_prev, g_prev = x, gx
-        if hi - lo <= tol:
-            return 0.5 * (lo + hi)
-        x = x_new
-    return x
+    return _backward_euler(p, a, lf, p[T_MIN_FIBER_LENGTH], lmt, vmt, h)
 
 
 # --------------------------------------------------------------------------- equilibrium
