@@ -8,22 +8,26 @@ is (MuJoCo's cylinder geodesic is exact; OpenSim's agrees to ~0.2 mm in moment a
 
 What is fitted, per muscle: the surface (centre in its body frame, radius, and for a cylinder
 its axis) and the side-site direction and distance, to OpenSim 4.6's shoulder moment arm
-``Muscle.computeMomentArm`` from ``tests/data/opensim_extra/arm26_geometry_dense_opensim.csv``
-(elbow 0; the shoulder moment arms of both muscles do not depend on the elbow angle, checked
-below). A quarter of the 5 deg shoulder grid (-85, -65, ..., 175 deg) is held out of the fit
-and checked by the tests. The objective (all in mm):
+``Muscle.computeMomentArm`` on a 0.25 deg shoulder sweep at elbow 0
+(``tests/data/arm26_geometry/arm26_shoulder_sweep_opensim.csv``, written by this script's
+``sweep`` command in the OpenSim venv). The shoulder moment arms of both muscles do not depend
+on the elbow angle (checked below on the 5 deg grid). The sweep is offset by 0.125 deg, so the
+5 deg grid (``tests/data/opensim_extra/arm26_geometry_dense_opensim.csv``) and the shipped
+30 x 10 deg grid stay unseen; they are reported here and checked by the tests. The objective
+(all in mm):
 
 - mean squared moment-arm error, weight 1 on shoulder -30..120 deg (where the bars are measured)
-  and 0.1 (TRIlong) or 0.3 (BIClong) elsewhere; BIClong below -77 deg has weight 0: OpenSim's solution
+  and 0.03 (TRIlong) or 0.3 (BIClong) elsewhere; BIClong below -77 deg has weight 0: OpenSim's solution
   there is a separate branch (moment arm -11 mm instead of +18 mm, reached through a kink
   at -78.4 deg), not anatomy;
 - MTU length error beyond 1 mm (TRIlong only up to shoulder 30 deg: above, OpenSim's TRIlong
   length is not the integral of its moment arm, steps of +2.0, +2.7 and -8.0 mm at 41.6, 70.8
-  and 144.6 deg);
+  and 144.6 deg, so there only errors beyond 7.85 mm are penalised, against the 8 mm bar);
 - no wrapping jumps: on a 0.5 deg sweep over -90..180 deg, ``|dL + r dq|`` beyond 0.01 mm and
   moment-arm steps beyond 1 mm are penalised heavily;
-- a pull towards contact where OpenSim's path is wrapped but the candidate's is straight (the
-  gap between segment and surface), so the search does not stall on "no wrap anywhere".
+- during the search only, a pull towards contact where OpenSim's path is wrapped but the
+  candidate's is straight (the gap between segment and surface), so the search does not stall
+  on "no wrap anywhere". Samples in OpenSim's spurious bands are dropped (``opensim_glitches``).
 
 Search: ``scipy.optimize.differential_evolution`` (seeded, Sobol initialisation) and a
 Nelder-Mead polish. Writes ``arm_models/data/arm26_wraps.json`` with the fit's numbers and
@@ -32,6 +36,10 @@ metrics.
 Run (project venv, one core, a few minutes)::
 
     python tools/fit_arm26_wraps.py --out arm_models/data/arm26_wraps.json
+
+and, to regenerate the sweep (OpenSim venv)::
+
+    /work/osim-venv/bin/python tools/fit_arm26_wraps.py sweep
 """
 
 from __future__ import annotations
@@ -55,7 +63,6 @@ try:
     from scipy.optimize import differential_evolution, minimize
 
     from arm_models.arm26 import (
-        ARM26_MUSCLES,
         WRAPS_PATH,
         PathWrapSpec,
         SideSite,
@@ -248,7 +255,7 @@ class Candidate:
     def _wrapped(self) -> bool:
         d = self.data
         adr, num = d.ten_wrapadr[self.tid], d.ten_wrapnum[self.tid]
-        return bool(np.any(d.wrap_obj[adr : adr + num] == self.gid))
+        return bool(np.any(d.wrap_obj.ravel()[adr : adr + num] == self.gid))
 
     def _gap(self) -> float:
         d = self.data
@@ -258,7 +265,7 @@ class Candidate:
             a[2] = b[2] = 0.0
         u = b - a
         s = float(np.clip(-(a @ u) / (u @ u), 0.0, 1.0))
-        return float(np.linalg.norm(a + s * u)) - self.model.geom_size[self.gid, 0]
+        return max(0.0, float(np.linalg.norm(a + s * u)) - self.model.geom_size[self.gid, 0])
 
     def surface_json(self, p: np.ndarray) -> tuple[dict, dict]:
         centre, radius, side, rot = self.geometry(p)
@@ -439,8 +446,9 @@ def main() -> None:
         fitted[name] = metrics
     raw["provenance"] = (
         "TRI: OpenSim's WrapCylinder as is. Shoulder surfaces fitted by tools/fit_arm26_wraps.py "
-        f"(seeds {args.seeds}, maxiter {args.maxiter}) to OpenSim 4.6 moment arms "
-        "(tests/data/opensim_extra/arm26_geometry_dense_opensim.csv, elbow 0; shoulder -85, -65, ..., 175 deg held out)."
+        f"(seeds {args.seeds}, maxiter {args.maxiter}) to OpenSim 4.6 shoulder moment arms on "
+        "tests/data/arm26_geometry/arm26_shoulder_sweep_opensim.csv (elbow 0, every 0.25 deg, off the 5 deg grid); "
+        "fit_metrics: restricted-range (-30..120 deg) figures on that sweep and on the unseen 5 deg grid."
     )
     raw.setdefault("fit_metrics", {}).update(fitted)
     args.out.write_text(json.dumps(raw, indent=2) + "\n")
