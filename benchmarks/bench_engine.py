@@ -73,7 +73,7 @@ def single_runs(repeats: int) -> dict[str, dict[str, float]]:
 def batch_run(instances: int, repeats: int) -> dict[str, float]:
     import numba
 
-    from arm_models.arm26 import default_spec, compile_arm
+    from arm_models.arm26 import compile_arm
     from fes_bench.config import load_protocol
     from fes_bench.engine import BatchEngine
     from fes_bench.plant import arm_spec, muscle_model

@@ -18,11 +18,11 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Annotated, Any, Literal, Mapping
+from typing import Any, Literal, Mapping
 
 import yaml
 
-from .schema import ConfigError, Problems, Tagged, convert, convert_dataclass, join, to_plain
+from .schema import ConfigError, Problems, convert, convert_dataclass, join, to_plain
 from .signals import SignalNode
 
 ARM_JOINTS = ("r_shoulder_elev", "r_elbow_flex")

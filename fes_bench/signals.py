@@ -16,7 +16,7 @@ Signals register in ``SIGNALS``; the error for a misspelt type lists the valid o
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
@@ -78,18 +78,16 @@ class Constant(Signal):
         return z + self.value, z, z.copy()
 
 
-@register_signal
 @dataclass(frozen=True)
-class Sine(Signal):
-    """``offset + amplitude sin(w t + phase)``; ``w`` from frequency_hz or angular_frequency."""
+class _Harmonic(Signal):
+    """``offset + amplitude f(w t + phase)``, f = sin or cos; ``w`` in Hz or rad/s."""
 
-    TAG: ClassVar[str] = "sine"
-    description: ClassVar[str] = "offset + amplitude*sin(w t + phase), w in Hz or rad/s"
     amplitude: float
     frequency_hz: float | None = None
     angular_frequency: float | None = None
     phase: float = 0.0
     offset: float = 0.0
+    COSINE: ClassVar[bool] = False
 
     def validate(self) -> list[tuple[str, str]]:
         return _one_frequency(self.frequency_hz, self.angular_frequency)
@@ -98,30 +96,28 @@ class Sine(Signal):
         w = _omega(self.frequency_hz, self.angular_frequency)
         arg = w * t + self.phase
         s, c = np.sin(arg), np.cos(arg)
+        if self.COSINE:  # cos x = sin(x + pi/2): value c, slope -s, curvature -c
+            s, c = c, -s
         return self.offset + self.amplitude * s, self.amplitude * w * c, -self.amplitude * w * w * s
 
 
 @register_signal
 @dataclass(frozen=True)
-class Cosine(Signal):
+class Sine(_Harmonic):
+    """``offset + amplitude sin(w t + phase)``; ``w`` from frequency_hz or angular_frequency."""
+
+    TAG: ClassVar[str] = "sine"
+    description: ClassVar[str] = "offset + amplitude*sin(w t + phase), w in Hz or rad/s"
+
+
+@register_signal
+@dataclass(frozen=True)
+class Cosine(_Harmonic):
     """``offset + amplitude cos(w t + phase)`` (the dissertation writes several references so)."""
 
     TAG: ClassVar[str] = "cosine"
     description: ClassVar[str] = "offset + amplitude*cos(w t + phase)"
-    amplitude: float
-    frequency_hz: float | None = None
-    angular_frequency: float | None = None
-    phase: float = 0.0
-    offset: float = 0.0
-
-    def validate(self) -> list[tuple[str, str]]:
-        return _one_frequency(self.frequency_hz, self.angular_frequency)
-
-    def evaluate(self, t: np.ndarray) -> Trajectory:
-        w = _omega(self.frequency_hz, self.angular_frequency)
-        arg = w * t + self.phase
-        s, c = np.sin(arg), np.cos(arg)
-        return self.offset + self.amplitude * c, -self.amplitude * w * s, -self.amplitude * w * w * c
+    COSINE: ClassVar[bool] = True
 
 
 @register_signal

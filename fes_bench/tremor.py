@@ -18,7 +18,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Sequence
 
@@ -383,7 +383,7 @@ def tremor_sweep(protocol_path: str, frequencies: str, controllers: str | None, 
     import pandas as pd
 
     from .cli import UsageError
-    from .config import load_protocol, read_yaml, apply_sets, protocol_from_tree
+    from .config import apply_sets, protocol_from_tree, read_yaml
     from .runner import run_protocol
 
     freqs = parse_frequencies(frequencies)

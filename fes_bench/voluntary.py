@@ -16,7 +16,6 @@ the agonist/antagonist groups like an FES joint command.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Literal, Mapping

@@ -350,6 +350,40 @@ def implicit_fiber_step(p: np.ndarray, a: float, lf: float, lmt: float, vmt: flo
 
 # --------------------------------------------------------------------------- equilibrium
 @kernel
+def _equilibrium_partials(p: np.ndarray, ma: float, fv: float, fm: float, lce: float, lce_n: float, tl_n: float,
+                          phi: float, cosphi: float) -> tuple[float, float, float, float]:
+    """OpenSim's partialsFunc: d(FmAT)/dlce, d(FmAT)/dlceAT, dFt/dtl, dFt/dlce."""
+    fiso = p[P_MAX_ISOMETRIC_FORCE]
+    ofl = p[P_OPTIMAL_FIBER_LENGTH]
+    tsl = p[P_TENDON_SLACK_LENGTH]
+    vol = p[T_HEIGHT]
+    dfm_dlce = ((ma * fv) * active_force_length_derivative(p, lce_n)
+                + passive_force_length_derivative(p, lce_n)) * fiso / ofl
+    dcosphi_dlce = 0.0
+    dphi_dlce = 0.0
+    if vol > 0.0 and lce > vol:
+        dcosphi_dlce = vol * vol / (lce * lce * lce * math.sqrt(1.0 - vol * vol / (lce * lce)))
+        dphi_dlce = -vol / (lce * lce * math.sqrt(1.0 - (vol / lce) ** 2))
+    dfmat_dlce = dfm_dlce * cosphi + fm * dcosphi_dlce
+    dft_dtl = tendon_force_length_derivative(p, tl_n) * fiso / tsl
+    dtl_dlce = -cosphi + lce * math.sin(phi) * dphi_dlce
+    dft_dlce = tendon_force_length_derivative(p, tl_n) * dtl_dlce * fiso / tsl
+    return dfmat_dlce, dfmat_dlce * cosphi, dft_dtl, dft_dlce
+
+
+@kernel
+def _equilibrium_fv(p: np.ndarray, ma: float, fal: float, dfmat_dlceat: float, dft_dtl: float, tl: float, vmt: float,
+                    cosphi: float) -> float:
+    """OpenSim's velocityFunc: share vmt between tendon and fiber by stiffness, then f_v."""
+    if abs(dfmat_dlceat + dft_dtl) > 2.220446049250313e-14 and tl > p[P_TENDON_SLACK_LENGTH]:
+        dtl = dfmat_dlceat / (dfmat_dlceat + dft_dtl) * vmt
+    else:
+        dtl = vmt
+    dlce = (vmt - dtl) * cosphi
+    return force_velocity_inverse(p, ma, fal, dlce / (p[P_MAX_CONTRACTION_VELOCITY] * p[P_OPTIMAL_FIBER_LENGTH]))
+
+
+@kernel
 def equilibrium(p: np.ndarray, a: float, lmt: float, vmt: float) -> float:
     """Fiber length in static equilibrium (OpenSim ``Thelen2003Muscle::initMuscleState``).
 
@@ -365,7 +399,6 @@ def equilibrium(p: np.ndarray, a: float, lmt: float, vmt: float) -> float:
     tsl = p[P_TENDON_SLACK_LENGTH]
     ofl = p[P_OPTIMAL_FIBER_LENGTH]
     fiso = p[P_MAX_ISOMETRIC_FORCE]
-    vmax = p[P_MAX_CONTRACTION_VELOCITY]
     vol = p[T_HEIGHT]
     lmin = p[T_MIN_FIBER_LENGTH]
     tol = max(1e-8 * fiso, 2.220446049250313e-14)
@@ -406,27 +439,11 @@ def equilibrium(p: np.ndarray, a: float, lmt: float, vmt: float) -> float:
     fv = 1.0
     for stage in range(2):
         # partialsFunc (OpenSim's first call sees Fm = 0: ferrFunc has not run yet)
-        dfm_dlce = ((ma * fv) * active_force_length_derivative(p, lce_n)
-                    + passive_force_length_derivative(p, lce_n)) * fiso / ofl
-        dcosphi_dlce = 0.0
-        if vol > 0.0 and lce > vol:
-            dcosphi_dlce = vol * vol / (lce * lce * lce * math.sqrt(1.0 - vol * vol / (lce * lce)))
-        dfmat_dlce = dfm_dlce * cosphi + fm * dcosphi_dlce
-        dfmat_dlceat = dfmat_dlce * cosphi
-        dft_dtl = tendon_force_length_derivative(p, tl_n) * fiso / tsl
-        dphi_dlce = 0.0
-        if vol > 0.0 and lce > vol:
-            dphi_dlce = -vol / (lce * lce * math.sqrt(1.0 - (vol / lce) ** 2))
-        dtl_dlce = -cosphi + lce * math.sin(phi) * dphi_dlce
-        dft_dlce = tendon_force_length_derivative(p, tl_n) * dtl_dlce * fiso / tsl
+        dfmat_dlce, dfmat_dlceat, dft_dtl, dft_dlce = _equilibrium_partials(p, ma, fv, fm, lce, lce_n, tl_n, phi,
+                                                                            cosphi)
         if stage == 0:
             # velocityFunc
-            if abs(dfmat_dlceat + dft_dtl) > sig and tl > tsl:
-                dtl = dfmat_dlceat / (dfmat_dlceat + dft_dtl) * vmt
-            else:
-                dtl = vmt
-            dlce = (vmt - dtl) * cosphi
-            fv = force_velocity_inverse(p, ma, fal, dlce / (vmax * ofl))
+            fv = _equilibrium_fv(p, ma, fal, dfmat_dlceat, dft_dtl, tl, vmt, cosphi)
             # ferrFunc
             fm = (ma * fal * fv + fpe) * fiso
             ferr = fm * cosphi - fse * fiso
@@ -462,25 +479,9 @@ def equilibrium(p: np.ndarray, a: float, lmt: float, vmt: float) -> float:
         ferr_prev = ferr
         lce_prev = lce
         # partialsFunc then velocityFunc
-        dfm_dlce = ((ma * fv) * active_force_length_derivative(p, lce_n)
-                    + passive_force_length_derivative(p, lce_n)) * fiso / ofl
-        dcosphi_dlce = 0.0
-        if vol > 0.0 and lce > vol:
-            dcosphi_dlce = vol * vol / (lce * lce * lce * math.sqrt(1.0 - vol * vol / (lce * lce)))
-        dfmat_dlce = dfm_dlce * cosphi + fm * dcosphi_dlce
-        dfmat_dlceat = dfmat_dlce * cosphi
-        dft_dtl = tendon_force_length_derivative(p, tl_n) * fiso / tsl
-        dphi_dlce = 0.0
-        if vol > 0.0 and lce > vol:
-            dphi_dlce = -vol / (lce * lce * math.sqrt(1.0 - (vol / lce) ** 2))
-        dtl_dlce = -cosphi + lce * math.sin(phi) * dphi_dlce
-        dft_dlce = tendon_force_length_derivative(p, tl_n) * dtl_dlce * fiso / tsl
-        if abs(dfmat_dlceat + dft_dtl) > sig and tl > tsl:
-            dtl = dfmat_dlceat / (dfmat_dlceat + dft_dtl) * vmt
-        else:
-            dtl = vmt
-        dlce = (vmt - dtl) * cosphi
-        fv = force_velocity_inverse(p, ma, fal, dlce / (vmax * ofl))
+        dfmat_dlce, dfmat_dlceat, dft_dtl, dft_dlce = _equilibrium_partials(p, ma, fv, fm, lce, lce_n, tl_n, phi,
+                                                                            cosphi)
+        fv = _equilibrium_fv(p, ma, fal, dfmat_dlceat, dft_dtl, tl, vmt, cosphi)
         it += 1
     if abs(ferr) < tol:
         return lce

@@ -9,7 +9,6 @@ saturated to [-1, 1] and mapped to agonist/antagonist excitations by the protoco
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import ClassVar
 

@@ -511,7 +511,6 @@ def _jsonable(value: Any) -> Any:
 
 def _pack_blob(d: PredictorDesign, dt: float) -> np.ndarray:
     """Scalars, then matrices in the order ``_predictor_kernel`` unpacks them."""
-    n, p, m = d.n, d.n_outputs, d.n_inputs
     h = dt / d.substeps
     ad_f, g0_f, g1_f = discretize_hold(d.a_f, d.b_f, h)
     tau = d.rho_dot_time_constant

@@ -4,7 +4,6 @@ Reference: the protocol-system issue, bar 2 (at least 20 broken protocol files; 
 must name the offending key; no traceback).
 """
 
-import textwrap
 from pathlib import Path
 
 import pytest

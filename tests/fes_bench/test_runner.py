@@ -5,7 +5,6 @@ References: the protocol-system issue, bars 1, 3 and 4; output contract in docs/
 """
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
