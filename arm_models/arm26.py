@@ -503,6 +503,8 @@ class CompiledArm:
         tendon_ids: per muscle.
         actuator_ids: per muscle, the gear-1 tendon force actuator (force = ctrl; tension = -ctrl).
         motor_ids: free joint -> motor actuator when ``spec.actuation == "torque"``, else empty.
+        wraps: the wrapping surfaces it was built with (``None``: the shipped
+            ``arm_models/data/arm26_wraps.json``).
     """
 
     model: mujoco.MjModel
@@ -514,6 +516,7 @@ class CompiledArm:
     tendon_ids: np.ndarray
     actuator_ids: np.ndarray
     motor_ids: Mapping[str, int]
+    wraps: WrapSet | None = None
 
 
 _TEMPLATES: dict[tuple, mujoco.MjSpec] = {}
@@ -531,7 +534,7 @@ def compile_model(spec: Arm26Spec, timestep: float = 0.001, wraps: WrapSet | Non
     """
     if not (math.isfinite(timestep) and timestep > 0.0):
         raise ValueError(f"timestep must be a positive number of seconds, got {timestep!r}")
-    key = (tuple(sorted(spec.locked_joints.items())), spec.actuation, id(wraps) if wraps is not None else None,
+    key = (tuple(sorted(spec.locked_joints.items())), spec.actuation, repr(wraps) if wraps is not None else None,
            float(timestep))
     template = _TEMPLATES.get(key)
     if template is None:
@@ -574,6 +577,7 @@ def compile_arm(spec: Arm26Spec, timestep: float = 0.001, wraps: WrapSet | None 
         tendon_ids=tendon_ids,
         actuator_ids=actuator_ids,
         motor_ids=MappingProxyType(motor_ids),
+        wraps=wraps,
     )
 
 
@@ -600,7 +604,7 @@ class MomentArms:
 
     def __init__(self, arm: CompiledArm | Arm26Spec):
         spec = _geometry_spec(arm)
-        self.model = compile_model(spec)
+        self.model = compile_model(spec, wraps=arm.wraps if isinstance(arm, CompiledArm) else None)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._qadr = np.array(
