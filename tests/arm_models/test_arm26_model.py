@@ -16,9 +16,11 @@ from arm_models.arm26 import (
     ARM26_MUSCLES,
     OSIM_PATH,
     MomentArms,
+    WrapSet,
     build_mjcf,
     compile_arm,
     default_spec,
+    load_wraps,
     mtu_geometry,
     rotation_axis_angle,
     rotation_xyz,
@@ -294,3 +296,20 @@ def test_build_mjcf_names() -> None:
     root = build_mjcf(default_spec())
     assert [t.name for t in root.find_all("tendon")] == list(ARM26_MUSCLES)
     assert rotation_xyz((0.0, 0.0, 0.0)).tolist() == np.eye(3).tolist()
+
+
+def test_geometry_uses_the_arms_own_wraps() -> None:
+    """An arm compiled with other wraps keeps them in mtu_geometry and MomentArms."""
+    shipped = load_wraps()
+    no_biclong = WrapSet(shipped.surfaces, shipped.side_sites, {k: v for k, v in shipped.muscle_wraps.items() if k != "BIClong"})
+    arm = compile_arm(default_spec(), wraps=no_biclong)
+    q = np.array([[0.0, 0.0]])
+    lengths, _ = mtu_geometry(arm, q)
+    path = OSIM.muscle("BIClong").path
+    d = mujoco.MjData(arm.model)
+    mujoco.mj_kinematics(arm.model, d)
+    pts = [d.site_xpos[mujoco.mj_name2id(arm.model, mujoco.mjtObj.mjOBJ_SITE, p.name)] for p in path]
+    straight = sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:]))
+    assert lengths[0, ARM26_MUSCLES.index("BIClong")] == pytest.approx(straight, abs=1e-12)
+    # ... while the shipped wraps bend BIClong over the humeral head at shoulder 0 (longer path).
+    assert mtu_geometry(default_spec(), q)[0][0, ARM26_MUSCLES.index("BIClong")] > straight + 1e-3
