@@ -131,6 +131,7 @@ class Target:
     length_fit_max_deg: float  # MTU length is fitted up to this shoulder angle
     ignore_below_deg: float  # moment arms below this angle are not fitted
     outside_weight: float  # weight of moment-arm errors outside shoulder -30..120 deg
+    length_tol_mm: float = 1.0  # MTU length errors beyond this are penalised (up to length_fit_max_deg)
 
 
 TARGETS = {
@@ -311,7 +312,7 @@ class Objective:
         out = {
             "moment_arm": float(np.sum(self.w * (r - self.r_ref) ** 2) / np.sum(self.w)),
             "length": float(
-                np.sum(self.lw * np.maximum(0.0, np.abs(el - self.l_ref) - 1.0) ** 2) / np.sum(self.lw)
+                np.sum(self.lw * np.maximum(0.0, np.abs(el - self.l_ref) - self.c.t.length_tol_mm) ** 2) / np.sum(self.lw)
                 + 100.0 * np.sum(self.lw_loose * np.maximum(0.0, np.abs(el - self.l_ref) - 7.85) ** 2) / max(1.0, np.sum(self.lw_loose))
             ),
             "contact": float(0.01 * np.sum((1e3 * gap) ** 2)),
@@ -420,6 +421,7 @@ def main() -> None:
     parser.add_argument("--muscles", default="TRIlong,BIClong", help="which shoulder wraps to fit")
     parser.add_argument("--seeds", type=lambda t: [int(x) for x in t.split(",")], default=[2], help="DE seeds; the best objective wins")
     parser.add_argument("--maxiter", type=int, default=200, help="differential-evolution generations")
+    parser.add_argument("--length-tol", type=float, help="override the target's length tolerance (mm, exploration)")
     parser.add_argument("--surface", help="override the surface as KIND@BODY, e.g. cylinder@base (exploration)")
     parser.add_argument("--polish", type=int, default=4000, help="Nelder-Mead iterations after the search")
     args = parser.parse_args()
@@ -431,6 +433,8 @@ def main() -> None:
     fitted = {}
     for name in args.muscles.split(","):
         target = TARGETS[name]
+        if args.length_tol is not None:
+            target = replace(target, length_tol_mm=args.length_tol)
         if args.surface:
             kind, body = args.surface.split("@")
             target = replace(target, kind=kind, body=body)
