@@ -181,7 +181,8 @@ def _read_postures(path: str):
     missing = [c for c in ("shoulder_rad", "elbow_rad") if c not in df]
     if missing:
         raise UsageError(f"{path}: missing column(s) {', '.join(missing)}; expected shoulder_rad, elbow_rad")
-    return df[["shoulder_rad", "elbow_rad"]].to_numpy(dtype=float)
+    # one row per posture (a reference table such as OpenSim's lists each posture once per muscle)
+    return df[["shoulder_rad", "elbow_rad"]].drop_duplicates().to_numpy(dtype=float)
 
 
 def cmd_geometry(args: argparse.Namespace) -> int:

@@ -73,29 +73,44 @@ def test_shipped_validation_protocol(model):
     assert_bars(figures)
 
 
+# OpenSim's BIClong path is 1.7 mm longer below shoulder 31.3 deg than above it (its BIClonghh wrap
+# solution jumps there: tests/data/opensim_extra/README.md); our continuous path follows OpenSim's
+# moment arm and its straight path above 37.5 deg, so at the locked shoulder (0 deg) it is 1.31 mm
+# shorter than OpenSim's (docs/arm26_geometry.md). The fast 2 Hz elbow case is the one sensitive
+# enough to show it: 1.24 / 1.11 deg elbow RMS (Thelen / Millard) against the 1.0 deg bar. With
+# BIClong's length put on OpenSim's branch it meets the bar (test_elbow_fast_on_opensims_biclong_branch):
+# the dynamics are right, the difference is OpenSim's wrap discontinuity, which we do not copy.
+GEOMETRY_LIMITED = {"elbow_fast"}
+
+
 def _extra_cases():
     spec = json.loads((EXTRA / "cases.json").read_text())
     for name, case in spec["cases"].items():
         for model in ("thelen", "millard"):
-            yield pytest.param(name, model, case, id=f"{name}-{model}")
+            marks = [pytest.mark.xfail(strict=True, reason="OpenSim's BIClong wrap branch; see GEOMETRY_LIMITED")] \
+                if name in GEOMETRY_LIMITED else []
+            yield pytest.param(name, model, case, id=f"{name}-{model}", marks=marks)
 
 
-@pytest.mark.parametrize("name,model,case", list(_extra_cases()))
-def test_further_opensim_cases(name, model, case):
+def _case_tree(name, model, case, muscles=None):
     excitations = {
         m: {"sine": {"offset": e["offset"], "amplitude": e["amplitude"],
                      "frequency_hz": e["frequency_hz"] or 1.0, "phase": e["phase_rad"]}}
         for m, e in case["excitations"].items()
     }
-    tree = {
+    return {
         "name": f"{name}_{model}",
         "simulation": {"duration": case["duration_s"], "timestep": 0.001},
         "model": {"muscle_model": model, "locked_joints": case["locked_joints"],
                   "initial_posture": {"units": "rad", "angles": case["initial_angles_rad"]},
-                  "initial_activation": dict(case["initial_activation"])},
+                  "initial_activation": dict(case["initial_activation"]), "muscles": muscles or {}},
         "controller": {"name": "open_loop", "params": {"excitations": excitations}},
     }
-    result = run_protocol(protocol_from_tree(tree))
+
+
+@pytest.mark.parametrize("name,model,case", list(_extra_cases()))
+def test_further_opensim_cases(name, model, case):
+    result = run_protocol(protocol_from_tree(_case_tree(name, model, case)))
     ref = pd.read_csv(EXTRA / case["files"][model])
     joints = [j for j in ("r_shoulder_elev", "r_elbow_flex") if j not in case["locked_joints"]]
     # OpenSim's ground truth holds while the elbow stays in its 0..130 deg range and the shoulder
@@ -106,4 +121,29 @@ def test_further_opensim_cases(name, model, case):
     until = min(ends) if ends else None
     figures = check_against(result.timeseries, ref, joints, until)
     print(name, model, {k: round(v, 4) for k, v in figures.items()})
+    assert_bars(figures)
+
+
+@pytest.mark.parametrize("model", ["thelen", "millard"])
+def test_elbow_fast_on_opensims_biclong_branch(model):
+    """The geometry-limited case meets every bar once BIClong's MTU length is OpenSim's.
+
+    The offset between OpenSim's BIClong length and ours at the case's shoulder angle is measured
+    from the dense OpenSim geometry (constant over the elbow range: it is OpenSim's wrap branch, not
+    a moment-arm difference) and moved into BIClong's tendon slack length.
+    """
+    from arm_models.arm26 import default_spec, mtu_geometry
+
+    case = json.loads((EXTRA / "cases.json").read_text())["cases"]["elbow_fast"]
+    shoulder = case["initial_angles_rad"]["r_shoulder_elev"]
+    dense = pd.read_csv(EXTRA / "arm26_geometry_dense_opensim.csv")
+    rows = dense[np.isclose(dense.shoulder_rad, shoulder) & (dense.muscle == "BIClong")].sort_values("elbow_rad")
+    ours, _ = mtu_geometry(default_spec(), rows[["shoulder_rad", "elbow_rad"]].to_numpy())
+    offset = ours[:, MUSCLES.index("BIClong")] - rows.mtu_length_m.to_numpy()
+    assert np.ptp(offset) < 1e-5 and 1e-3 < -offset.mean() < 2e-3  # a constant ~1.3 mm branch offset
+    slack = default_spec().muscle_properties["BIClong"]["tendon_slack_length"] + float(offset.mean())
+    tree = _case_tree("elbow_fast", model, case, muscles={"BIClong": {"tendon_slack_length": slack}})
+    result = run_protocol(protocol_from_tree(tree))
+    figures = check_against(result.timeseries, pd.read_csv(EXTRA / case["files"][model]), ["r_elbow_flex"])
+    print("elbow_fast on OpenSim's BIClong branch", model, {k: round(v, 4) for k, v in figures.items()})
     assert_bars(figures)
