@@ -4,11 +4,12 @@ description: >-
   lTs, alpha0, vmax and time constants; OpenSim's Millard defaults for the rest), the tight
   controller unchanged: its nominal muscles stay Arm26's Thelen ones (nominal_muscle_model:
   thelen says so explicitly), its arm Table 2.1's nominal one, full-state observation. Variant
-  `reachable`: the same on shoulder 5 + 8 sin(0.5 t) deg (LP margin >= 0.7 N m on the Millard
-  plant). Variant `force_feedback` (reachable references): section 2.5's gains with the nominal
-  fiber state taken from the measured tendon forces (fiber_state: tendon_force) and a 10x
-  fiber-length gain (0.5 m/s), the changes that make the Thelen backstepping follow a Millard
-  muscle (docs/asmc.md, "On the MuJoCo arm").
+  `reachable`: the same on shoulder 4 + 6 sin(0.5 t) deg, asmc_arm26_tracking's (LP margin
+  >= 0.77 N m on the Millard plant; the earlier 5 + 8 sin(0.5 t) falls 0.23 N m short of the
+  shoulder's need at elbow 100 deg with the fitted wraps). Variant `force_feedback` (reachable
+  references): section 2.5's gains with the nominal fiber state taken from the measured tendon
+  forces (fiber_state: tendon_force) and a 10x fiber-length gain (0.5 m/s), the changes that
+  make the Thelen backstepping follow a Millard muscle (docs/asmc.md, "On the MuJoCo arm").
 model:
   muscle_model: millard
   initial_posture:
@@ -47,7 +48,7 @@ variants:
     reference:
       r_shoulder_elev:
         units: deg
-        signal: {sine: {amplitude: 8.0, angular_frequency: 0.5, offset: 5.0}}
+        signal: {sine: {amplitude: 6.0, angular_frequency: 0.5, offset: 4.0}}
       r_elbow_flex:
         units: deg
         signal: {sine: {amplitude: 30.0, angular_frequency: 1.0, offset: 70.0}}
@@ -55,7 +56,7 @@ variants:
     reference:
       r_shoulder_elev:
         units: deg
-        signal: {sine: {amplitude: 8.0, angular_frequency: 0.5, offset: 5.0}}
+        signal: {sine: {amplitude: 6.0, angular_frequency: 0.5, offset: 4.0}}
       r_elbow_flex:
         units: deg
         signal: {sine: {amplitude: 30.0, angular_frequency: 1.0, offset: 70.0}}

@@ -10,9 +10,10 @@ description: >-
   The controller observes the full state (angles, speeds, activations, fiber lengths, tendon
   forces). The chapter-2 shoulder reference is statically infeasible for Arm26's muscles above
   ~25 deg (LP in tests/fes_bench/controllers/test_asmc_arm.py: gravity and inertia beat the
-  shoulder flexors on 62 % of the trajectory); variant `reachable` keeps the elbow and tracks
-  shoulder 5 + 8 sin(0.5 t) deg (LP margin >= 2.4 N m along the whole trajectory, force-velocity
-  and inertia included); variant `cmc` is OpenSim-style CMC on the reachable references.
+  shoulder flexors on 63 % of the trajectory); variant `reachable` keeps the elbow and tracks
+  shoulder 4 + 6 sin(0.5 t) deg (LP margin >= 2.8 N m along the whole trajectory, force-velocity
+  and inertia included; >= 0.77 N m on Millard muscles, so asmc_arm26_millard shares it);
+  variant `cmc` is OpenSim-style CMC on the reachable references.
 model:
   muscle_model: thelen
   initial_posture:
@@ -49,7 +50,7 @@ variants:
     reference:
       r_shoulder_elev:
         units: deg
-        signal: {sine: {amplitude: 8.0, angular_frequency: 0.5, offset: 5.0}}
+        signal: {sine: {amplitude: 6.0, angular_frequency: 0.5, offset: 4.0}}
       r_elbow_flex:
         units: deg
         signal: {sine: {amplitude: 30.0, angular_frequency: 1.0, offset: 70.0}}
@@ -58,7 +59,7 @@ variants:
     reference:
       r_shoulder_elev:
         units: deg
-        signal: {sine: {amplitude: 8.0, angular_frequency: 0.5, offset: 5.0}}
+        signal: {sine: {amplitude: 6.0, angular_frequency: 0.5, offset: 4.0}}
       r_elbow_flex:
         units: deg
         signal: {sine: {amplitude: 30.0, angular_frequency: 1.0, offset: 70.0}}

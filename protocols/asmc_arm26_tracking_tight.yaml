@@ -8,7 +8,7 @@ description: >-
   follows: with the default Phi / dt the elbow gain reaches 700 1/s and the excitations go
   bang-bang, 16.6 deg errors; tau_m = 10 ms still chatters, 12 deg; measured in docs/asmc.md).
   Same plant, start, references and nominal model; full-state observation; variant `reachable`
-  (shoulder 5 + 8 sin(0.5 t) deg) as in asmc_arm26_tracking.
+  (shoulder 4 + 6 sin(0.5 t) deg) as in asmc_arm26_tracking.
 model:
   muscle_model: thelen
   initial_posture:
@@ -47,7 +47,7 @@ variants:
     reference:
       r_shoulder_elev:
         units: deg
-        signal: {sine: {amplitude: 8.0, angular_frequency: 0.5, offset: 5.0}}
+        signal: {sine: {amplitude: 6.0, angular_frequency: 0.5, offset: 4.0}}
       r_elbow_flex:
         units: deg
         signal: {sine: {amplitude: 30.0, angular_frequency: 1.0, offset: 70.0}}

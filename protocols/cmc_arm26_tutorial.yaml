@@ -15,7 +15,7 @@ model:
     units: deg
     angles: {r_shoulder_elev: -0.034411, r_elbow_flex: -0.127438}
     speeds: {r_shoulder_elev: -0.241468, r_elbow_flex: 11.549654}
-  initial_activation: {TRIlong: 0.0590, TRIlat: 0.0229, TRImed: 0.0214, BIClong: 0.0200, BICshort: 0.0200,
+  initial_activation: {TRIlong: 0.0493, TRIlat: 0.0258, TRImed: 0.0240, BIClong: 0.0200, BICshort: 0.0200,
                        BRA: 0.0200}
 simulation:
   duration: 1.0

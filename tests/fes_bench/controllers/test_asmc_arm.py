@@ -28,7 +28,7 @@ from fes_bench.controllers.asmc import AsmcController, AsmcTorqueController
 from fes_bench.controllers.backstepping import BacksteppingLaw, fiber_length_from_force
 from fes_bench.feasibility import StaticArm
 from fes_bench.plant import build_engine, muscle_model
-from fes_bench.runner import make_controller, run_protocol
+from fes_bench.runner import make_controller, reference_arrays, run_protocol
 from muscles import Thelen2003Muscle, Thelen2003Properties
 from muscles.millard2012 import Millard2012EquilibriumMuscle
 
@@ -141,18 +141,14 @@ def _margins(engine, arms: MomentArms, q: np.ndarray, qd: np.ndarray, qdd: np.nd
     return np.nan_to_num(out, nan=-np.inf)
 
 
-def _trajectory_margins(muscle: str, shoulder: tuple[float, float], step: float = 0.1) -> np.ndarray:
-    """(N, 2) margins along shoulder ``offset + amplitude sin(0.5 t)``, elbow 70 + 30 sin t (deg)."""
-    p = protocol("asmc_arm26_tracking", sets=[f"model.muscle_model={muscle}"])
+def _trajectory_margins(name: str, variant: str | None, muscle: str, step: float = 0.1) -> np.ndarray:
+    """(N, 2) margins along the references of protocol ``name`` (``variant``) over one period,
+    4 pi s sampled every ``step`` s, on a plant with ``muscle`` muscles."""
+    p = protocol(name, variant, sets=[f"model.muscle_model={muscle}"])
     engine, _ = build_engine(p)
     arms = MomentArms(engine.arm.spec)
-    (o, a), rows = shoulder, []
-    for t in np.arange(0.0, 4.0 * math.pi, step):
-        q = np.array([o + a * math.sin(0.5 * t), 70.0 + 30.0 * math.sin(t)]) * DEG
-        qd = np.array([0.5 * a * math.cos(0.5 * t), 30.0 * math.cos(t)]) * DEG
-        qdd = np.array([-0.25 * a * math.sin(0.5 * t), -30.0 * math.sin(t)]) * DEG
-        rows.append(_margins(engine, arms, q, qd, qdd))
-    return np.array(rows)
+    r, rd, rdd = reference_arrays(p, ARM26_JOINTS, np.arange(0.0, 4.0 * math.pi, step))
+    return np.array([_margins(engine, arms, q, qd, qdd) for q, qd, qdd in zip(r, rd, rdd)])
 
 
 def test_margin_lp_at_rest_equals_static_arm() -> None:
@@ -168,15 +164,23 @@ def test_margin_lp_at_rest_equals_static_arm() -> None:
 
 def test_chapter_2_shoulder_reference_is_infeasible_the_reachable_one_is_not() -> None:
     # Section 2.2.3's shoulder 30 + 20 sin(0.5 t) deg: the muscles fall short over most of the
-    # period (measured: 62 % of the samples, worst -11.7 N m at the shoulder). The reachable
-    # 5 + 8 sin(0.5 t) deg keeps a margin all along (measured >= 2.48 N m shoulder, 7.7 N m
-    # elbow on Thelen; 0.70 / 6.1 N m on Millard).
-    chapter_2 = _trajectory_margins("thelen", (30.0, 20.0))
+    # period (measured: 63 % of the samples, worst -11.6 N m at the shoulder). The `reachable`
+    # references, shared by every asmc_arm26 protocol (shoulder 4 + 6 sin(0.5 t) deg), keep a
+    # margin all along (measured >= 2.79 N m shoulder, 8.97 N m elbow on Thelen; 0.77 / 7.50 N m
+    # on Millard, least at the shoulder near elbow 98 deg, where 5 + 8 sin(0.5 t) fell short).
+    chapter_2 = _trajectory_margins("asmc_arm26_tracking", None, "thelen")
     assert np.mean(chapter_2.min(axis=1) < 0.0) > 0.5
     assert chapter_2[:, 0].min() < -5.0
-    for muscle, floor in (("thelen", 1.0), ("millard", 0.3)):  # N m, below the measured minima
-        reachable = _trajectory_margins(muscle, (5.0, 8.0))
-        assert reachable.min() > floor, muscle
+    reachable = protocol("asmc_arm26_millard", "reachable").reference
+    for name, variant in (("asmc_arm26_millard", "force_feedback"), ("asmc_arm26_tracking", "reachable"),
+                          ("asmc_arm26_tracking", "cmc"), ("asmc_arm26_tracking_tight", "reachable")):
+        assert protocol(name, variant).reference == reachable, (name, variant)
+    # Floors (N m): 0.3 N m is about what a 0.5 mm moment-arm error (the geometry's RMS bar
+    # against OpenSim, docs/arm26_geometry.md) is worth at BIClong's 624 N, so the Millard margin
+    # is not within the fit's error; on Thelen, 1 N m (a third of the measured minimum).
+    for muscle, floor in (("thelen", 1.0), ("millard", 0.3)):
+        margins = _trajectory_margins("asmc_arm26_millard", "reachable", muscle)
+        assert margins.min() > floor, muscle
 
 
 # ----------------------------------------------------------------------------- the muscle chain
@@ -208,19 +212,24 @@ def test_section_2_5_gains_on_arm26() -> None:
 
 
 def test_tight_gains_on_arm26() -> None:
-    # C = diag(4, 40), 0.1 deg boundary, k_max = Phi / 15 ms (docs/asmc.md). After the reaching
-    # phase from the 70 deg start the layer holds the error far inside 1 deg (measured at 3-8 s:
-    # 0.012 deg shoulder, 0.057 deg elbow; 1.12 deg at 2-3 s). Where the elbow later leaves the
-    # layer (measured: up to 22 deg at 9-11 s, bar 2 missed) k_hat sits at its projection bound:
-    # the model mismatch exceeds the largest gain the muscle loop tolerates in a 0.4 deg/s layer.
+    # C = diag(4, 40), 0.1 deg boundary, k_max = Phi / 15 ms (docs/asmc.md). Bar 2's tight figure
+    # (max |e| <= 1.0 deg for t >= 2 s) is missed, so it is not asserted; what holds is asserted.
+    # After the reaching phase from the 70 deg start the layer holds the error inside the 0.1 deg
+    # boundary through the first elbow descent (measured at 3-8 s: 0.008 deg shoulder, 0.071 deg
+    # elbow; 1.40 deg at 2-3 s). Where the elbow later leaves the layer (measured: from 8.8 s, up
+    # to 19.8 deg at 10.5 s) k_hat sits at its projection bound: the model mismatch exceeds the
+    # largest gain the muscle loop tolerates in a 0.4 deg/s layer, a limit of the tuning, not a
+    # drift of the adaptation. (How long the layer holds depends on the reference: on the earlier
+    # 5 + 8 sin(0.5 t) shoulder it was lost from 3.5 s on, 5.5 deg at 5 s.)
     result = run_protocol(protocol("asmc_arm26_tracking_tight", "reachable"))
     t, err = errors_deg(result)
     window = (t >= 3.0) & (t <= 8.0)
-    assert err[window].max(axis=0).tolist() <= [0.1, 0.25]
+    assert err[window].max(axis=0).tolist() <= [0.1, 0.1]  # deg, the error boundary eps
     df = result.timeseries
     k_hat = df["controller.asmc.k_hat.r_elbow_flex"].to_numpy()
     k_max = protocol("asmc_arm26_tracking_tight").controller.params["k_max"]["r_elbow_flex"]
     off = (t >= 3.0) & (err[:, 1] > 1.0)
+    assert off.any()  # the elbow does leave the layer (bar 2 missed), so the check below is not vacuous
     assert np.all(k_hat[off] == pytest.approx(k_max, rel=1e-12))
 
 

@@ -224,7 +224,11 @@ def _muscle_shortfall(sol, q1, qd1) -> float:
 
 
 def test_reachable_window_meets_the_accelerations_without_reserves(cmc):
-    sol, q1, qd1 = _solve(cmc, np.array([0.01, 0.02]))
+    # Lower the shoulder by 1 rad/s^2 while flexing the elbow by 2: inside the muscles' reach
+    # (measured: BIClong at 0.96, the rest between the floor and 0.27). Raising the shoulder is
+    # near the edge from a = 0.1 within 10 ms, BIClong being its only elevator: +1 rad/s^2 is
+    # out of reach with the fitted wraps (measured shortfall 1.4e-3 rad/s^2; in reach up to ~0.95).
+    sol, q1, qd1 = _solve(cmc, np.array([-0.01, 0.02]))
     assert _muscle_shortfall(sol, q1, qd1) < 1e-6  # the muscles can do it ...
     assert sol.reachable  # ... and CMC sees it
     np.testing.assert_array_equal(sol.reserve, 0.0)

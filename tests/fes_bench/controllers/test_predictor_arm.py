@@ -22,6 +22,7 @@ Figures measured when these tests were written (full runs; the tests shorten som
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -102,16 +103,32 @@ def test_millard_elbow_cannot_be_held_above_99_deg(millard_arm: StaticArm) -> No
 
 
 def test_arm26_shoulder_cannot_follow_the_chapter_2_reference() -> None:
-    """At shoulder 30 / elbow 70 deg gravity asks 6.6 N m of the shoulder, the muscles give at
-    most 4.8 N m with the elbow balanced. The ``reachable`` task (shoulder 5 +- 8 deg, elbow
-    40-100 deg) stays holdable at its corners."""
+    """At shoulder 30 / elbow 70 deg gravity asks 6.57 N m of the shoulder, the muscles give at
+    most 5.78 N m with the elbow balanced. The LP's optimum is checked against the vertices of
+    its feasible set: with one equality (the elbow's balance) and box bounds, a vertex has every
+    force but at most one at a bound. The ``reachable`` task (shoulder 5 +- 8 deg, elbow 40-100
+    deg) stays holdable at its corners."""
     arm = static_arm(load_protocol(PROTOCOLS / "predictor_arm26_mimo.yaml"))
     c = arm.capacity(np.radians([30.0, 70.0]))
-    assert c.gravity_torque[0] == pytest.approx(6.57, abs=0.01)
-    assert c.max_torque[0] == pytest.approx(4.76, abs=0.01)
+    r, lo, hi = c.moment_arms, c.force_min, c.force_max
+    best = -math.inf
+    for k in range(r.shape[0]):
+        others = [i for i in range(r.shape[0]) if i != k]
+        for corner in itertools.product(*[(lo[i], hi[i]) for i in others]):
+            f = np.empty(r.shape[0])
+            f[others] = corner
+            f[k] = (c.gravity_torque[1] - r[others, 1] @ f[others]) / r[k, 1]  # every muscle crosses the elbow
+            if lo[k] - 1e-9 <= f[k] <= hi[k] + 1e-9:  # N, round-off on a force at its bound
+                best = max(best, float(r[:, 0] @ f))
+    assert c.max_torque[0] == pytest.approx(best, abs=1e-6)  # HiGHS to ~1e-9 relative
+    assert c.gravity_torque[0] == pytest.approx(6.57, abs=0.01)  # N m, the bodies' (unchanged by the wraps)
+    # The figure docs/predictor.md quotes, on the wraps fitted to OpenSim (4.76 N m on the
+    # placeholder wraps before); 0.01 N m is its rounding.
+    assert c.max_torque[0] == pytest.approx(5.78, abs=0.01)
     assert not c.holdable
     for sh, el in ((13.0, 100.0), (13.0, 40.0), (-3.0, 100.0), (-3.0, 40.0)):
         assert arm.capacity(np.radians([sh, el])).holdable, (sh, el)
+    # measured: holdable up to 28.0 deg at elbow 70 deg and 16.0 deg at elbow 100 deg
     _, hi70 = arm.holdable_range(SHOULDER, np.radians(np.arange(0.0, 50.0, 0.5)), {ELBOW: math.radians(70.0)})
     _, hi100 = arm.holdable_range(SHOULDER, np.radians(np.arange(0.0, 50.0, 0.5)), {ELBOW: math.radians(100.0)})
     assert 25.0 < math.degrees(hi70) < 30.0 and 15.0 < math.degrees(hi100) < 20.0
