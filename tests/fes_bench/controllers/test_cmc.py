@@ -131,7 +131,7 @@ def test_window_prediction_matches_the_plant_over_the_tutorial(tutorial):
         plant = df[f"tendon_force.{m}"].to_numpy()[10:1001:10]
         # the plant integrates the same muscles along the arm's actual motion, which differs
         # from the window's reference-following path by the (sub-0.1 deg) tracking error:
-        # measured <= 0.23 N on forces up to 260 N
+        # measured <= 0.23 N on forces up to 267 N
         assert np.max(np.abs(predicted - plant)) < 1e-3 * np.max(plant) + 0.1, m
 
 
@@ -317,5 +317,5 @@ def test_tutorial_excitations_follow_opensims_controls(tutorial):
         theirs = np.interp(t[span], controls["time"], controls[m])
         # the same muscles share the load: OpenSim weighs forces by their isokinetic maximum
         # where this objective weighs excitations, so they differ a little (measured RMS
-        # <= 0.054, BICshort; BIClong carries up to 0.5)
+        # <= 0.060, BICshort; BIClong carries up to 0.54)
         assert math.sqrt(np.mean((ours - theirs) ** 2)) < 0.1, m
