@@ -30,6 +30,8 @@ from .registry import Registry
 from .schema import Tagged
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from .config import Protocol
     from .runner import RunResult
 
@@ -357,7 +359,8 @@ def attach_tremor_comparison(result: "RunResult") -> None:
 
     twin = run_protocol(no_fes_twin(result.protocol), twin=False)
     result.companions["no_fes"] = twin
-    result.metrics["tremor"] = tremor_metrics(result.protocol, result.timeseries, result.protocol.controlled_joints,
+    # every free joint: a controller on one joint can shake (or steady) the other
+    result.metrics["tremor"] = tremor_metrics(result.protocol, result.timeseries, result.protocol.free_joints,
                                               twin.timeseries)
 
 
@@ -406,7 +409,7 @@ def tremor_sweep(protocol_path: str, frequencies: str, controllers: str | None, 
             sub["tremor"] = {tag: body}
             p = protocol_from_tree(sub, source=protocol_path, base=Path(protocol_path).parent)
             res = run_protocol(p)
-            for j in p.controlled_joints or p.free_joints:
+            for j in p.free_joints:
                 blk = res.metrics.get("tremor", {}).get(j)
                 if not blk:
                     continue
@@ -423,10 +426,72 @@ def tremor_sweep(protocol_path: str, frequencies: str, controllers: str | None, 
     folder.mkdir(parents=True, exist_ok=True)
     table = pd.DataFrame(rows)
     table.to_csv(folder / "sweep.csv", index=False)
-    _plot_sweep(table, folder / "sweep.png")
+    summary = sweep_summary(table)
+    summary.to_csv(folder / "sweep_summary.csv", index=False)
+    _plot_sweep(table, summary, folder / "sweep.png")
     if not quiet:
-        print(f"wrote {folder / 'sweep.csv'} and {folder / 'sweep.png'}")
+        for row in summary.itertuples():
+            print(f"{row.controller:>10s} ({row.joint}): "
+                  f"{_describe_limit(row.meets_bar_up_to_hz, row.bar_percent, row.sweep_max_hz)}; "
+                  f"{_describe_limit(row.helps_up_to_hz, 0.0, row.sweep_max_hz)}")
+        print(f"wrote {folder / 'sweep.csv'}, {folder / 'sweep_summary.csv'} and {folder / 'sweep.png'}")
     return 0
+
+
+SWEEP_BAR_PERCENT = 60.0
+"""Reduction the postural bar asks for (issue 6, bar 1); the sweep reports where each controller
+stays above it, and where it stops helping at all (reduction 0 %)."""
+
+
+def last_frequency_above(frequency_hz: np.ndarray, reduction_percent: np.ndarray, level: float) -> float:
+    """Highest frequency (Hz) up to which ``reduction_percent`` stays at or above ``level``.
+
+    Scans upwards from the lowest frequency and returns the first downward crossing, linearly
+    interpolated between the two sweep points that straddle it; the top of the sweep if the
+    reduction never falls below ``level``, NaN if it is below ``level`` from the start.
+    """
+    f = np.asarray(frequency_hz, dtype=float)
+    r = np.asarray(reduction_percent, dtype=float)
+    order = np.argsort(f)
+    f, r = f[order], r[order]
+    if f.size == 0 or not r[0] >= level:
+        return float("nan")
+    below = np.flatnonzero(~(r >= level))
+    if below.size == 0:
+        return float(f[-1])
+    i = int(below[0])
+    return float(f[i - 1] + (level - r[i - 1]) * (f[i] - f[i - 1]) / (r[i] - r[i - 1]))
+
+
+def sweep_summary(table: pd.DataFrame, bar_percent: float = SWEEP_BAR_PERCENT) -> pd.DataFrame:
+    """Per controller and joint: where the reduction stays >= ``bar_percent`` and >= 0 %.
+
+    Columns ``meets_bar_up_to_hz`` and ``helps_up_to_hz`` (see :func:`last_frequency_above`),
+    plus the sweep's range, so "up to the top of the sweep" reads as such.
+    """
+    import pandas as pd
+
+    out = []
+    if not table.empty:
+        for (name, joint), g in table.groupby(["controller", "joint"], sort=False):
+            f, r = g["frequency_hz"].to_numpy(), g["reduction_percent"].to_numpy(dtype=float)
+            out.append({"controller": name, "joint": joint, "bar_percent": bar_percent,
+                        "meets_bar_up_to_hz": last_frequency_above(f, r, bar_percent),
+                        "helps_up_to_hz": last_frequency_above(f, r, 0.0),
+                        "sweep_min_hz": float(f.min()), "sweep_max_hz": float(f.max()),
+                        "min_reduction_percent": float(np.nanmin(r))})
+    return pd.DataFrame(out, columns=["controller", "joint", "bar_percent", "meets_bar_up_to_hz",
+                                      "helps_up_to_hz", "sweep_min_hz", "sweep_max_hz",
+                                      "min_reduction_percent"])
+
+
+def _describe_limit(up_to_hz: float, level: float, sweep_max_hz: float) -> str:
+    what = "helps (reduction > 0 %)" if level == 0.0 else f"reduction >= {level:g} %"
+    if np.isnan(up_to_hz):
+        return f"{what} nowhere in the sweep"
+    if up_to_hz >= sweep_max_hz:
+        return f"{what} over the whole sweep (to {sweep_max_hz:.2f} Hz)"
+    return f"{what} up to {up_to_hz:.2f} Hz"
 
 
 def _select_variant(tree: dict, name: str, source: str) -> dict:
@@ -446,18 +511,26 @@ def merge_variant(tree: dict, variant: dict) -> dict:
     return out
 
 
-def _plot_sweep(table, path: Path) -> None:
+def _plot_sweep(table: pd.DataFrame, summary: pd.DataFrame, path: Path) -> None:
+    """Reduction against frequency per controller; a marker where each one stops helping."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4))
+    limits = {(row.controller, row.joint): row for row in summary.itertuples()}
     if not table.empty:
         for (name, joint), g in table.groupby(["controller", "joint"]):
-            ax.plot(g["frequency_hz"], g["reduction_percent"], "o-", label=f"{name} ({joint})")
+            (line,) = ax.plot(g["frequency_hz"], g["reduction_percent"], "o-", label=f"{name} ({joint})")
+            row = limits[(name, joint)]
+            if row.helps_up_to_hz < row.sweep_max_hz:
+                ax.axvline(row.helps_up_to_hz, color=line.get_color(), lw=0.8, ls=":")
+                ax.annotate(f"{name} stops helping\nabove {row.helps_up_to_hz:.1f} Hz",
+                            (row.helps_up_to_hz, 0.0), xytext=(-8, -30), textcoords="offset points",
+                            ha="right", fontsize=8, color=line.get_color())
     ax.axhline(0.0, color="k", lw=0.8)
-    ax.axhline(60.0, color="0.5", lw=0.8, ls="--")
+    ax.axhline(SWEEP_BAR_PERCENT, color="0.5", lw=0.8, ls="--", label=f"{SWEEP_BAR_PERCENT:g} % (postural bar)")
     ax.set_xlabel("tremor frequency (Hz)")
     ax.set_ylabel("tremor band power reduction (%)")
     ax.set_title("FES tremor suppression against frequency (below 0: FES amplifies tremor)")

@@ -4,7 +4,7 @@ description: >-
   and elbow 90 deg with static holding excitations and a slow voluntary loop (100 ms delay); a
   5 Hz oscillatory drive alternates between the flexors (BRA, BIClong, BICshort) and the extensors
   (TRIlat, TRImed, TRIlong), and through the biarticular BIClong and TRIlong it shakes the shoulder
-  too. FES sees only the measured joint angles. Variants: none, pid (and the adaptive controllers).
+  too. FES sees only the measured joint angles. Variants: none, pid (both joints), predictor (elbow), predictor_mimo, asmc.
 model:
   muscle_model: thelen
   initial_posture:
@@ -36,12 +36,19 @@ tremor:
 sensors:
   noise_std: 0.05
   units: deg
+# Default FES controller: the tremor-tuned predictor on the elbow (the best of the variants here,
+# docs/predictor.md "Whole arm"); the shoulder is left to the patient. Every free joint is scored.
 controller:
-  name: pid
+  name: predictor
   rate_hz: 1000.0
-  params: {kp: 3.0, ki: 6.0, kd: 0.15}
+  joints: [r_elbow_flex]
+  params:
+    filter_polynomial: [1, 12, 54, 108, 81]
+    control_polynomial: [1, 9, 27, 27, 0]
+    gamma: 400000.0
+    k_c: 0.35
+    h0: 0.1
   mapping:
-    r_shoulder_elev: {agonists: [BIClong], antagonists: [TRIlong]}
     r_elbow_flex: {agonists: [BRA, BICshort], antagonists: [TRIlat, TRImed]}
 variants:
   none:

@@ -1,16 +1,18 @@
 """Tremor generators and tremor metrics (tremor issue, bar 4).
 
-References: the drive definitions in fes_bench/tremor.py; Matsuoka K (2011) Analysis of a
+References: the drive definitions in fes_bench/tremor.py (and its sweep summary); Matsuoka K (2011) Analysis of a
 neural oscillator, Biol Cybern 104:297-304 (frequency estimate); Welch PSD band power.
 """
 
 import numpy as np
+import pandas as pd
 import pytest
+from scipy.signal import welch
 
 from fes_bench.metrics import band_power
-from fes_bench.tremor import Matsuoka, OscillatoryDrive, TorqueTremor
 from fes_bench.schema import Problems, convert
-from fes_bench.tremor import TREMOR_NODE
+from fes_bench.tremor import (TREMOR_NODE, Matsuoka, OscillatoryDrive, TorqueTremor, last_frequency_above,
+                              sweep_summary)
 
 MUSCLES = ("TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA")
 FS = 1000.0
@@ -18,7 +20,7 @@ T = np.arange(0, 20, 1 / FS)
 
 
 def _peak(x):
-    f, p = __import__("scipy.signal", fromlist=["welch"]).welch(x - x.mean(), fs=FS, nperseg=min(x.size, int(20 * FS)))
+    f, p = welch(x - x.mean(), fs=FS, nperseg=min(x.size, int(20 * FS)))
     return f[np.argmax(p)]
 
 
@@ -75,3 +77,25 @@ def test_torque_tremor_power():
         power, peak, _, _ = band_power(tau[:, 0], FS, (3, 12))
         assert power == pytest.approx(0.5**2 / 2, rel=0.1)  # same power as a 0.5 N m sine
         assert abs(peak - 5) < 1.0
+
+
+def test_sweep_limit_is_the_first_downward_crossing_interpolated():
+    """``last_frequency_above``: linear interpolation between the straddling sweep points."""
+    f = np.array([3.0, 4.0, 5.0, 6.0, 7.0])
+    r = np.array([96.0, 80.0, 40.0, -20.0, 10.0])
+    assert last_frequency_above(f, r, 60.0) == pytest.approx(4.5)
+    assert last_frequency_above(f, r, 0.0) == pytest.approx(5.0 + 40.0 / 60.0)  # first crossing, not the last
+    assert last_frequency_above(f[::-1], r[::-1], 60.0) == pytest.approx(4.5)  # order-free
+    assert last_frequency_above(f, np.full(5, 90.0), 60.0) == 7.0  # never below: the sweep's top
+    assert np.isnan(last_frequency_above(f, np.full(5, 10.0), 60.0))  # below from the start
+
+
+def test_sweep_summary_per_controller():
+    table = pd.DataFrame({"controller": ["a"] * 3 + ["b"] * 3, "joint": ["j"] * 6,
+                          "frequency_hz": [3.0, 4.0, 5.0] * 2,
+                          "reduction_percent": [90.0, 70.0, 50.0, 20.0, -10.0, -30.0]})
+    summary = sweep_summary(table).set_index("controller")
+    assert summary.loc["a", "meets_bar_up_to_hz"] == pytest.approx(4.5)
+    assert summary.loc["a", "helps_up_to_hz"] == 5.0
+    assert np.isnan(summary.loc["b", "meets_bar_up_to_hz"])
+    assert summary.loc["b", "helps_up_to_hz"] == pytest.approx(3.0 + 20.0 / 30.0)

@@ -10,11 +10,11 @@ Runs are shortened to 6 s (analysis window 1-6 s) and the patient's holding exci
 sampled at 0.5 Hz instead of 20 Hz: the postural target is constant, so the feed-forward is
 the same (the kinetic protocol's 0.2 Hz target at 2 Hz: PID figures change by < 0.1 %).
 
-Figures measured when these tests were written (full 10 s runs):
-* postural, 5 Hz: predictor 95.7 % (PID baseline 59.0 %, section-5.9 predictor 88 % but mean
-  FES 0.5), mean FES <= 0.10, posture 90.0 deg, 12-100 Hz power 0.007 deg^2 (no FES 0.0011);
-* sweep 3-10 Hz: predictor 88-99 %, PID 96 % at 3 Hz down to -225 % at 10 Hz;
-* kinetic: predictor 94.6 %, voluntary RMS error 0.49 deg (PID 48.7 %, 1.14 deg).
+Figures of the full 10 s protocols (docs/tremor.md, on the Arm26 wraps fitted to OpenSim):
+* postural, 5 Hz: predictor 96.3 % (PID baseline 66.1 %, section-5.9 predictor 92.0 % but mean
+  FES 0.74), mean FES <= 0.093, posture 90.01 deg, 12-100 Hz power 0.0061 deg^2 (no FES 0.0013);
+* sweep 3-10 Hz: predictor 87-99 %, PID 96 % at 3 Hz down to -253 % at 10 Hz;
+* kinetic: predictor 95.6 %, voluntary RMS error 0.47 deg (PID 60.2 %, 1.11 deg).
 """
 
 from __future__ import annotations
@@ -81,8 +81,8 @@ def test_section_5_9_parameters_blow_the_effort_bar() -> None:
 
 @pytest.mark.parametrize("frequency_hz", [3.0, 9.0])
 def test_suppression_across_tremor_frequencies(frequency_hz: float) -> None:
-    """Not tuned to 5 Hz: >= 60 % at 3 and 9 Hz too (measured 99.3 % and 93.0 %), where the
-    PID baseline's gains amplify a 9 Hz tremor (measured -22 %)."""
+    """Not tuned to 5 Hz: >= 60 % at 3 and 9 Hz too (full runs: 99.2 % and 92.3 %), where the
+    PID baseline's gains amplify a 9 Hz tremor (full run: -59 %)."""
     res = run("tremor_postural_elbow", "predictor", [f"tremor.oscillatory_drive.frequency_hz={frequency_hz}"])
     assert res.metrics["tremor"][ELBOW]["reduction_percent"] >= 60.0
 
@@ -94,3 +94,17 @@ def test_kinetic_tremor_bars() -> None:
     assert block["voluntary_rms_error_deg"] <= 3.0
     for muscle, fes in res.metrics["tremor"]["fes"].items():
         assert fes["mean_excitation"] <= 0.3, muscle
+
+
+def test_whole_arm_scores_every_free_joint() -> None:
+    """With FES on the elbow only, the shoulder is scored too (a controller on one joint can
+    shake the other): both joints carry band power and the no-FES comparison. Bars as the
+    postural elbow's for the controlled joint (full run: elbow 81.9 %, shoulder -393 % of a
+    0.0075 deg^2 tremor, docs/tremor.md)."""
+    res = run("tremor_postural_arm26", "predictor")
+    tremor = res.metrics["tremor"]
+    for joint in ("r_shoulder_elev", ELBOW):
+        assert tremor[joint]["no_fes_band_power_deg2"] > 0.0, joint
+        assert tremor[joint]["reduction_percent"] is not None, joint
+    assert tremor[ELBOW]["reduction_percent"] >= 60.0
+    assert abs(tremor[ELBOW]["mean_angle_deg"] - 90.0) <= 2.0
