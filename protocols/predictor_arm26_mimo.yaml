@@ -4,11 +4,11 @@ description: >-
   on the 2-DOF Arm26 with all six muscles, from the two measured joint angles only, tracking the
   chapter-2 references (shoulder 30 + 20 sin(0.5 t) deg, elbow 70 + 30 sin(t) deg). These are
   infeasible for this arm: the muscles cannot hold the shoulder above ~28 deg at elbow 70 deg
-  (~17 deg at elbow 100 deg; fes_bench.feasibility), so the arm falls whatever the controller. The
+  (~16 deg at elbow 100 deg; fes_bench.feasibility), so it cannot follow whatever the controller. The
   `reachable` variant (shoulder 5 + 8 sin(0.5 t) deg) is where the controller is measured.
   One signed virtual command per joint: shoulder BIClong (Arm26's only shoulder elevator above
-  ~8 deg) against TRIlong, elbow BRA and BICshort against TRIlat and TRImed. BIClong also flexes
-  the elbow strongly (27 N m against its 14 N m at the shoulder, full activation at 5/70 deg), and
+  ~7 deg) against TRIlong, elbow BRA and BICshort against TRIlat and TRImed. BIClong also flexes
+  the elbow strongly (27 N m against its 13 N m at the shoulder, full activation at 5/70 deg), and
   through the arm's inertia a pure BIClong command first accelerates the shoulder downwards; the
   decoupling matrix F(t) = [[1, 0], [1, 1]] (beta bounds below) makes the elbow's channel cancel the
   shoulder command's elbow moment, so that the shoulder channel is a shoulder moment.
@@ -43,8 +43,8 @@ controller:
     # beta per output: [shoulder-command block | elbow-command block], relative degree 4 (first
     # three entries fixed at 0). F uses the ratios of the last entries: the diagonal is fixed at
     # 1, the shoulder row's cross term at 0 +- 0.1 (the elbow muscles barely load the shoulder),
-    # the elbow row's at 1 +- 0.25 (BIClong's elbow moment over the elbow command's, 0.75-1.2
-    # over the postures and command signs of the reachable task).
+    # the elbow row's at 1 +- 0.25 (BIClong's elbow moment over the elbow command's: 0.75 / 1.2
+    # for the flexors / extensors at 5/70 deg, 0.69-1.23 along the reachable task's reference).
     beta_min: [[0, 0, 0, 1, 0, 0, 0, -0.1], [0, 0, 0, 0.75, 0, 0, 0, 1]]
     beta_max: [[0, 0, 0, 1, 0, 0, 0, 0.1], [0, 0, 0, 1.25, 0, 0, 0, 1]]
     beta_0: [[0, 0, 0, 1, 0, 0, 0, 0], [0, 0, 0, 1, 0, 0, 0, 1]]

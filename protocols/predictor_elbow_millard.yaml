@@ -4,7 +4,7 @@ description: >-
   modified parameters (TRIlat/TRImed/BRA max isometric force 500/500/1100 N, tendon slack
   0.1/0.1/0.09 m, optimal fiber 0.08/0.08/0.05 m), reference -20 tanh(3 sin(5t)) + 100 deg. With
   these muscles the elbow cannot be held above 99 deg (fes_bench.feasibility: full BRA, net of the
-  triceps' passive pull, gives 2.37 N m against 2.69 N m of gravity at 100 deg), so the upper half
+  triceps' passive pull, gives 2.36 N m against 2.69 N m of gravity at 100 deg), so the upper half
   of this reference is unreachable; the `reachable` variant moves it to 55-95 deg.
 model:
   muscle_model: millard
