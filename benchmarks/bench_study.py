@@ -1,9 +1,10 @@
 """Wall time of ``protocols/study_predictor_elbow.yaml`` (200 runs of 5 s) and executor parity.
 
 Runs ``fes-bench study`` as a user would (a fresh process, the local executor on all cores),
-reports the wall time of the whole command, the CPU time it used (the command and its
-workers, from ``getrusage``: on a shared machine the wall time also counts the other users'
-load; the CPU time does not) and the runs' own CPU time, then runs the same study on a Dask
+reports the wall time of the whole command, the CPU time it used (from ``getrusage``: the
+command and the processes it waited for, which excludes workers forked by the fork server; on
+a shared machine the wall time also counts the other users' load, the CPU time does not) and
+the runs' own CPU time, then runs the same study on a Dask
 ``LocalCluster`` and checks that both ``runs.parquet`` tables hold the same rows (every
 column but the timing and worker columns). The load average is printed before and after: the
 wall figure means something only on an idle machine.
@@ -74,9 +75,11 @@ def main() -> int:
     cores = os.cpu_count() or 1
     print(f"local: {len(table)} runs in {wall:.1f} s wall (command start to exit), bar {BAR_S:g} s: "
           f"{'met' if wall <= BAR_S else 'NOT met'}; load average after: {load()}")
-    print(f"  CPU: {cpu:.1f} s for the command and its workers (>= {cpu / cores:.1f} s wall on {cores} idle cores); "
-          f"the runs themselves {runs_cpu:.1f} s CPU ({runs_cpu / len(table):.3f} s per run; "
-          f"{runs_wall / len(table):.3f} s wall per run)")
+    # The workers fork from the executor's fork server, not from the command: getrusage sees the
+    # command (and a spawned pool's workers) but not fork-server workers; their runs are in the table.
+    print(f"  CPU: {cpu:.1f} s for the command and the processes it waited for; the runs themselves "
+          f"{runs_cpu:.1f} s CPU ({runs_cpu / len(table):.3f} s per run; {runs_wall / len(table):.3f} s wall per "
+          f"run; >= {runs_cpu / cores:.1f} s wall on {cores} idle cores)")
     for name, group in table.groupby(table.filter(like="muscle_model").iloc[:, 0] if
                                      table.filter(like="muscle_model").shape[1] else table["controller"]):
         print(f"  {name}: {len(group)} runs, {group['cpu_time_s'].mean():.3f} s CPU per run")

@@ -27,6 +27,7 @@ from .controllers import CONTROLLERS, Controller, ControllerContext, Observation
 from .controllers.base import OBSERVES_FULL_STATE
 from .engine import Engine
 from .engine import _advance as _engine_advance
+from .engine import _views as _engine_views
 from .metrics import effort_metrics, total_variation_rate, tracking_metrics
 from .plant import build_engine
 from .schema import Problems, convert_dataclass
@@ -162,6 +163,53 @@ def _combine_advance(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_
     status, steps, index = _engine_advance(addr, idx, params, state, applied[k:stop], no_torque, n, h, t0, out, k,
                                            limits, 1)
     return status, steps, index, applied_cmd
+
+
+_COMPILED_LOOPS: dict[Any, Callable] = {}
+
+
+def _compiled_loop(kernel: Callable) -> Callable:
+    """The runner's loop over whole controller periods, compiled around one controller kernel.
+
+    Each period does exactly what the Python loop's fast path does (ideal sensor, no voluntary
+    drive): read the controlled angles, ``kernel`` (see ``CompiledStep``), the command at
+    ``command_index``, then ``_combine_advance``, the engine clock and the internals' rows.
+    (A factory rather than a function taking ``kernel``: numba caches closures over a kernel.)
+    Returns ``(status, steps, index, k, t, applied_cmd)``: on a divergence, the period ``k``
+    that diverged and the clock before it.
+    """
+    loop = _COMPILED_LOOPS.get(kernel)
+    if loop is not None:
+        return loop
+
+    @numba.njit(cache=True, nogil=True)
+    def loop(k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
+             r, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
+             addr, idx, params, state, no_torque, h, t, out, limits, meas_log, qadr):
+        qpos = _engine_views(addr, idx)[0]
+        p = qadr.shape[0]
+        for k in range(k0, k1, every):
+            n = min(every, nsteps - k)
+            stop = k + n + 1 if k + n == nsteps else k + n
+            y = np.empty(p)
+            for j in range(p):
+                y[j] = qpos[qadr[j]]
+            kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
+            cmd = cstate[command_index]
+            status, steps, index, applied_cmd = _combine_advance(
+                mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
+                addr, idx, params, state, no_torque, h, t, out, limits, y, meas_log)
+            if status != 0:
+                return status, steps, index, k, t, applied_cmd
+            t += steps * h
+            for c in range(internal_index.shape[0]):
+                v = cstate[internal_index[c]]
+                for row in range(k, stop):
+                    internal_log[row, c] = v
+        return 0, 0, 0, k1, t, applied_cmd
+
+    _COMPILED_LOOPS[kernel] = loop
+    return loop
 
 
 class _TrueAngles:
@@ -316,6 +364,11 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
         _combine_advance(mode, np.zeros(ncmd), pos, neg, passive, zeros_m, requested, applied, cmd_log, fes_log,
                          0, 0, 0, *kargs[:5], h, engine.time, out, kargs[5], np.zeros(len(joints)), meas_log)
     times = t.tolist()
+    # Periods after the first may run as one compiled loop when nothing in Python takes part
+    # (the controller offers a compiled step; ideal sensor; no voluntary, open-loop or torque
+    # drive; an output-feedback controller).
+    compilable = (open_loop_cmd is None and torque is None and drives.voluntary is None and ideal_sensor
+                  and not observes_full)
     advance = _combine_advance
     compute = controller.compute
     loop0 = time.perf_counter()
@@ -357,6 +410,34 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
             if observer is not None:
                 live.rows_done = stop
                 observer.update(live)
+            step = controller.compiled_step() if k == 0 and compilable else None
+            if step is not None and step.internal_index.shape[0] == int_state["log"].shape[1]:
+                # every later period in one compiled loop (chunks when someone watches)
+                chunk = nsteps if progress is None and observer is None else every * report_every
+                loop = _compiled_loop(step.kernel)
+                k_next = every
+                while k_next < nsteps:
+                    k_end = min(nsteps, k_next + chunk)
+                    status, steps, index, k_at, t_end, applied_cmd = loop(
+                        k_next, k_end, every, nsteps, step.state, step.ints, step.blob, step.metrics,
+                        step.command_index, step.internal_index, int_state["log"], r, applied_cmd, mode, pos, neg,
+                        passive, zeros_m, requested, applied, cmd_log, fes_log, ka0, ka1, ka2, ka3, ka4, h,
+                        engine.time, out, ka5, meas_log, qadr_ctrl)
+                    engine.time = t_end
+                    engine.data.time = t_end
+                    if status != 0:
+                        step.finish(times[k_at])
+                        engine.finish_advance(steps, status, index)
+                    k_last = ((k_end - 1) // every) * every
+                    step.finish(times[k_last])
+                    k_next = k_end if k_end % every == 0 else k_last + every
+                    rows = min(nsteps + 1, k_last + every + (1 if k_last + every >= nsteps else 0))
+                    if progress is not None:
+                        progress(k_last / nsteps)
+                    if observer is not None:
+                        live.rows_done = rows
+                        observer.update(live)
+                break
             continue
         else:
             cmd = np.asarray(controller.compute(obs, ref), dtype=np.float64)
@@ -490,9 +571,8 @@ def assemble(protocol: Protocol, engine: Engine, controller: Controller, joints:
              logs: _Logs) -> pd.DataFrame:
     """The run's time series as a DataFrame, filtered and decimated as ``outputs`` says."""
     cols = _columns(protocol, engine, controller, joints, logs, slice(None))
-    df = pd.DataFrame(cols)
-    keep = ["time"] + [c for c in df.columns if c != "time" and any(fnmatch.fnmatchcase(c, p) for p in protocol.outputs.signals)]
-    df = df[keep]
+    keep = ["time"] + [c for c in cols if c != "time" and any(fnmatch.fnmatchcase(c, p) for p in protocol.outputs.signals)]
+    df = pd.DataFrame({c: cols[c] for c in keep})  # filtered before building: one copy of the data
     if protocol.outputs.decimation > 1:
         df = df.iloc[:: protocol.outputs.decimation].reset_index(drop=True)
     return df
@@ -522,12 +602,18 @@ def compute_metrics(protocol: Protocol, df: pd.DataFrame, controller: Controller
     return out
 
 
+_WARM = False
+
+
 def warm_up() -> None:
     """Load the compiled kernels now (numba's first use costs ~0.5 s in a fresh process).
 
     Study workers call it while the parent prepares the study, so that the first run does
     not pay for it.
     """
+    global _WARM
+    if _WARM:
+        return
     from .config import protocol_from_tree
 
     for model in ("thelen", "millard"):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import collections.abc as cabc
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -203,13 +204,20 @@ def _convert_tagged(value: Any, tp: Tagged, path: str, problems: Problems) -> An
     return convert_dataclass(body, cls, join(path, name), problems)
 
 
+@functools.lru_cache(maxsize=None)
+def _dataclass_fields(cls: type) -> tuple[dict[str, Any], dict[str, dataclasses.Field]]:
+    """Resolved type hints and init fields of a config dataclass (cached: a study builds
+    hundreds of protocols, and resolving the hints is most of a conversion's cost)."""
+    hints = typing.get_type_hints(cls, include_extras=True)
+    return hints, {f.name: f for f in dataclasses.fields(cls) if f.init}
+
+
 def convert_dataclass(value: Any, cls: type, path: str, problems: Problems) -> Any:
     """Build dataclass ``cls`` from a mapping: unknown keys and missing required keys reported."""
     if not isinstance(value, Mapping):
         problems.add(path, f"expected a mapping, got {value!r}")
         return None
-    hints = typing.get_type_hints(cls, include_extras=True)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    hints, fields = _dataclass_fields(cls)
     unknown = [k for k in value if k not in fields]
     for k in unknown:
         problems.add(join(path, k), f"unknown key; allowed: {', '.join(fields)}")

@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
-from scipy import interpolate, signal as sps
 
 from .registry import Registry
 from .schema import Tagged
@@ -313,6 +312,8 @@ class Filtered(Signal):
         return out
 
     def evaluate(self, t: np.ndarray) -> Trajectory:
+        from scipy import signal as sps  # here, not at import: protocol validation never needs it
+
         u, _, _ = self.of.evaluate(t)
         A, B, C, D = sps.tf2ss(self.numerator, self.denominator)
         n = A.shape[0]
@@ -389,6 +390,8 @@ class CsvTrajectory(Signal):
                              self.lowpass_hz)
 
     def evaluate(self, t: np.ndarray) -> Trajectory:
+        from scipy import interpolate, signal as sps  # here, not at import: validation never needs it
+
         table = read_table(Path(self.path))
         tt = np.asarray(table[self.time_column], float)
         yy = np.asarray(table[self.column], float)

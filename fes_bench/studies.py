@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Callable, Literal, Mapping
+from typing import Any, Callable, Iterable, Literal, Mapping
 
 import numpy as np
 
@@ -210,10 +210,11 @@ class Study:
         """The sampled value of every dimension for sample ``i`` (relative changes as fractions)."""
         return {d.name: _plain_number(d.coordinate(float(self.unit[i, j]))) for j, d in enumerate(self.dimensions)}
 
-    def tasks(self) -> list[RunTask]:
+    def tasks(self, samples: Iterable[int] | None = None) -> list[RunTask]:
+        """Every run (sample x controller), or only those of ``samples`` (sample indices)."""
         out = []
         base_dir = str(self.base_path.parent)
-        for i in range(self.runs):
+        for i in (range(self.runs) if samples is None else sorted(set(samples))):
             values = self.sample_values(i)
             for c in self.controllers:
                 tree = perturbed_tree(c.tree, self.dimensions, values)
@@ -251,6 +252,11 @@ class Study:
 def run_id(sample: int, label: str) -> str:
     """The run id of sample ``sample`` under controller ``label`` (stable across resumes)."""
     return f"{sample:04d}-{label}"
+
+
+def run_sample(rid: str) -> int:
+    """The sample index of run id ``rid`` (inverse of :func:`run_id`)."""
+    return int(rid.split("-", 1)[0])
 
 
 def _plain_number(v: Any) -> Any:

@@ -9,9 +9,11 @@ results are identical whichever executor ran them.
 Executors yield lists of rows as runs finish:
 
 - ``SerialExecutor``: in this process (tests, debugging);
-- ``LocalExecutor``: a pool of ``spawn``-ed worker processes on this machine (numba's
-  threading does not survive ``fork``); a worker that dies loses only its runs in flight,
-  which are retried once on a fresh worker before being recorded as failed;
+- ``LocalExecutor``: a pool of worker processes on this machine, forked from a fork server
+  that has loaded the simulation stack (``fes_bench.studies_preload``; ``spawn`` where there
+  is no fork server; never a plain ``fork`` of the parent, whose numba threads would not
+  survive it); a worker that dies loses only its runs in flight, which are retried once on a
+  fresh worker before being recorded as failed;
 - ``DaskExecutor``: a ``dask.distributed`` ``LocalCluster`` (processes, one thread each) or
   an existing scheduler (``tcp://HOST:8786``); the workers need fes-bench installed and the
   protocol's files at the same paths.
@@ -22,6 +24,7 @@ This module imports nothing heavy at the top: spawned workers import it first.
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
 import os
 import socket
@@ -207,7 +210,7 @@ _READY = "ready"
 
 
 def _worker_main(conn: Any) -> None:
-    """A spawned worker: receive task groups, send back their rows, until told to stop."""
+    """A worker: receive task groups, send back their rows, until told to stop."""
     import signal
     import warnings
 
@@ -239,12 +242,13 @@ class WorkerStartError(RuntimeError):
 
 
 class LocalExecutor(Executor):
-    """A pool of ``spawn``-ed processes on this machine, one run (or group of runs) at a time each.
+    """A pool of worker processes on this machine, one run (or group of runs) at a time each.
 
     Each worker holds at most ``depth`` task groups (one running, the next queued), so a
     crash or an interrupt loses at most ``workers * depth`` groups, never a recorded row. A
     worker that dies is replaced; the group it was running is retried once, then recorded as
-    failed. Workers start at construction, so their imports overlap with the parent's work.
+    failed. The workers' imports overlap with the parent's preparation: the fork server (or, with
+    ``spawn``, the workers themselves) starts at construction.
     """
 
     #: Consecutive deaths before ``ready`` after which the pool gives up.
@@ -256,24 +260,44 @@ class LocalExecutor(Executor):
         self.n = max(1, workers or os.cpu_count() or 1)
         self.depth = depth
         self.group_size = group_size
-        self._ctx = multiprocessing.get_context("spawn")
         self._start_failures = 0
-        self._workers: list[_Worker] = [self._start() for _ in range(self.n)]
+        self._workers: list[_Worker] = []
+        if "forkserver" in multiprocessing.get_all_start_methods():
+            # Workers fork from a server that imports the stack and loads the kernels while the
+            # parent prepares the study; they are forked at the first ``run`` (a fork waits for
+            # the server to be ready).
+            from multiprocessing import forkserver
 
-    def _start(self) -> _Worker:
-        parent, child = self._ctx.Pipe()
-        env = {"NUMBA_NUM_THREADS": "1"}  # one run per process: no numba thread pools competing
-        saved = {k: os.environ.get(k) for k in env}
-        os.environ.update(env)  # a spawned child inherits the environment at start
+            self._ctx = multiprocessing.get_context("forkserver")
+            self._ctx.set_forkserver_preload(["fes_bench.studies_preload"])
+            with self._worker_environment():
+                forkserver.ensure_running()
+        else:
+            self._ctx = multiprocessing.get_context("spawn")
+            self._workers = [self._start() for _ in range(self.n)]
+
+    #: Environment of the workers: one run per process, so no numba thread pools competing.
+    WORKER_ENVIRONMENT = {"NUMBA_NUM_THREADS": "1"}
+
+    @contextlib.contextmanager
+    def _worker_environment(self) -> Iterator[None]:
+        """``WORKER_ENVIRONMENT`` set while a worker (or the fork server) starts: it inherits it."""
+        saved = {k: os.environ.get(k) for k in self.WORKER_ENVIRONMENT}
+        os.environ.update(self.WORKER_ENVIRONMENT)
         try:
-            proc = self._ctx.Process(target=_worker_main, args=(child,), daemon=True, name="fes-bench-study-worker")
-            proc.start()
+            yield
         finally:
             for k, v in saved.items():
                 if v is None:
                     os.environ.pop(k, None)
                 else:
                     os.environ[k] = v
+
+    def _start(self) -> _Worker:
+        parent, child = self._ctx.Pipe()
+        with self._worker_environment():
+            proc = self._ctx.Process(target=_worker_main, args=(child,), daemon=True, name="fes-bench-study-worker")
+            proc.start()
         child.close()
         return _Worker(proc, parent)
 
@@ -283,6 +307,8 @@ class LocalExecutor(Executor):
 
         groups = collections.deque(batches(tasks, self.group_size))
         attempts: collections.Counter = collections.Counter()
+        if not self._workers:
+            self._workers = [self._start() for _ in range(self.n)]
 
         def feed(w: _Worker) -> None:
             while groups and len(w.queue) < self.depth:

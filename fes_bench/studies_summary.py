@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 import pandas as pd
 
+from .studies import run_sample
 from .studies_exec import STATUS_DIVERGED, STATUS_OK
 
 if TYPE_CHECKING:
@@ -276,7 +277,7 @@ def _write_worst_protocols(study: "Study", run_ids: Sequence[str], folder: Path)
     if not wanted:
         return
     folder.mkdir(parents=True, exist_ok=True)
-    for t in study.tasks():
+    for t in study.tasks(samples=(run_sample(r) for r in wanted)):
         if t.run_id in wanted:
             p = protocol_from_tree(dict(t.tree), source=t.source, base=Path(t.base_dir))
             (folder / f"{t.run_id}.yaml").write_text(
@@ -384,7 +385,7 @@ def record_worst(study: "Study", table: pd.DataFrame, folder: str | Path, k: int
     for c in study.controllers:
         rows = table[table["controller"] == c.label]
         wanted += list(_worst(rows, rank, higher_is_worse(rank, study), k)["run_id"])
-    tasks = {t.run_id: t for t in study.tasks()}
+    tasks = {t.run_id: t for t in study.tasks(samples=(run_sample(r) for r in wanted))}
     lines = []
     for rid in wanted:
         t = tasks[rid]

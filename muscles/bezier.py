@@ -29,6 +29,7 @@ control points, 6 power-basis coefficients of x(u) and of y(u), and the guess of
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -534,6 +535,7 @@ def _require(ok: bool, name: str, message: str) -> None:
         raise ValueError(f"{name}: {message}")
 
 
+@functools.lru_cache(maxsize=256)  # pure and immutable: a study rebuilds the same curves
 def fiber_active_force_length_curve(
     x0: float, x1: float, x2: float, x3: float, ylow: float, dydx: float, curviness: float,
     name: str = "ActiveForceLengthCurve",
@@ -600,6 +602,7 @@ def _force_velocity_corners(
     ])
 
 
+@functools.lru_cache(maxsize=256)  # pure and immutable: a study rebuilds the same curves
 def fiber_force_velocity_curve(
     fmax_e: float, dydx_c: float, dydx_near_c: float, dydx_iso: float, dydx_e: float,
     dydx_near_e: float, conc_curviness: float, ecc_curviness: float, name: str = "ForceVelocityCurve",
@@ -622,6 +625,7 @@ def fiber_force_velocity_curve(
     return SmoothSegmentedFunction(cx, cy, -1.0, 1.0, 0.0, fmax_e, dydx_c, dydx_e, name)
 
 
+@functools.lru_cache(maxsize=256)  # pure and immutable: a study rebuilds the same curves
 def fiber_force_velocity_inverse_curve(
     fmax_e: float, dydx_c: float, dydx_near_c: float, dydx_iso: float, dydx_e: float,
     dydx_near_e: float, conc_curviness: float, ecc_curviness: float,
@@ -643,6 +647,7 @@ def fiber_force_velocity_inverse_curve(
     return SmoothSegmentedFunction(cy, cx, 0.0, fmax_e, -1.0, 1.0, 1 / dydx_c, 1 / dydx_e, name)
 
 
+@functools.lru_cache(maxsize=256)  # pure and immutable: a study rebuilds the same curves
 def fiber_force_length_curve(
     e_zero: float, e_iso: float, k_low: float, k_iso: float, curviness: float,
     name: str = "FiberForceLengthCurve",
@@ -675,6 +680,7 @@ def fiber_force_length_curve(
     return SmoothSegmentedFunction(cx, cy, x_zero, x_iso, y_zero, y_iso, 0.0, k_iso, name)
 
 
+@functools.lru_cache(maxsize=256)  # pure and immutable: a study rebuilds the same curves
 def tendon_force_length_curve(
     e_iso: float, k_iso: float, f_toe: float, curviness: float, name: str = "TendonForceLengthCurve",
 ) -> SmoothSegmentedFunction:

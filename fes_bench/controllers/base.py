@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Mapping, NamedTuple
+from typing import Any, Callable, ClassVar, Mapping, NamedTuple
 
 import numpy as np
 
@@ -125,6 +125,36 @@ class Controller(abc.ABC):
     def metrics(self) -> Mapping[str, Any]:
         """Extra controller-specific metrics for ``metrics.json`` (at the end of a run)."""
         return {}
+
+    def compiled_step(self) -> "CompiledStep | None":
+        """This controller's period as a compiled kernel, for the runner's compiled loop.
+
+        ``None`` (the default): the runner calls ``compute`` every period. Called after the
+        first ``compute``; every later period must then be exactly what the kernel does.
+        """
+        return None
+
+
+class CompiledStep(NamedTuple):
+    """A controller period as a numba kernel over a state vector (``Controller.compiled_step``).
+
+    ``kernel(state, y, applied, r, integrate, ints, blob, metrics)`` advances ``state`` in place
+    by one sample period: ``y`` the measured angles (rad), ``applied`` the command applied over
+    the period that ends now, ``r`` the reference (rad), ``integrate`` always true here. The
+    next command is then ``state[command_index]``, the recorded internals
+    ``state[internal_index]``. ``ints``, ``blob`` and ``metrics`` are the kernel's constant
+    integers, constant floats and run-metric accumulators. ``finish(t)`` tells the controller
+    the time of the last sample the kernel took, so that its Python side agrees.
+    """
+
+    kernel: Callable[..., None]
+    state: np.ndarray
+    ints: np.ndarray
+    blob: np.ndarray
+    metrics: np.ndarray
+    command_index: np.ndarray
+    internal_index: np.ndarray
+    finish: Callable[[float], None]
 
 
 CONTROLLERS: Registry[type[Controller]] = Registry("controller")

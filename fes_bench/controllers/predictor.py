@@ -71,6 +71,7 @@ import numpy as np
 
 from .base import (
     OBSERVES_JOINT_ANGLE,
+    CompiledStep,
     Controller,
     ControllerContext,
     Observation,
@@ -1284,6 +1285,18 @@ class _PredictorBase(Controller):
         )
         self._t = t
         return z[d.layout.u_saturated].copy()
+
+    def compiled_step(self) -> CompiledStep | None:
+        """``_predictor_kernel`` over the state vector, at the design's sample time."""
+        if self._z is None:
+            return None
+        sl = self.design.layout.u_saturated
+
+        def finish(t: float) -> None:
+            self._t = float(t)
+
+        return CompiledStep(_predictor_kernel, self._z, self.design.ints, self._blob, self._acc,
+                            np.arange(sl.start, sl.stop, dtype=np.int64), self._internal_index, finish)
 
     @property
     def state(self) -> PredictorState:

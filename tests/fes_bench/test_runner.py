@@ -89,3 +89,23 @@ def test_compare_and_plot(tmp_path, capsys):
     assert (tmp_path / "c.png").stat().st_size > 10000
     assert main(["plot", str(tmp_path / "r")]) == 0
     assert (tmp_path / "r" / "joints.png").exists() and (tmp_path / "r" / "forces.png").exists()
+
+
+@pytest.mark.parametrize("name, variant, sets", [
+    ("predictor_elbow_sine", None, ["simulation.duration=1.5"]),
+    ("predictor_elbow_sine", "tuned", ["simulation.duration=1.5", "model.muscle_model=millard"]),
+    ("predictor_elbow_sine", None, ["simulation.duration=1.5", "controller.rate_hz=500.0"]),
+    ("predictor_arm26_mimo", None, ["simulation.duration=1.5"]),
+])
+def test_compiled_loop_is_the_python_loop(monkeypatch, name, variant, sets):
+    """The runner's compiled loop (controllers with a ``compiled_step``) takes exactly the steps
+    of its Python loop: identical time series and metrics, bit for bit (reference: the Python
+    loop of the same runner, the controller's ``compute`` every period)."""
+    from fes_bench.controllers.predictor import _PredictorBase
+
+    protocol = load_protocol(ROOT / "protocols" / f"{name}.yaml", sets, variant)
+    compiled = run_protocol(protocol)
+    monkeypatch.setattr(_PredictorBase, "compiled_step", lambda self: None)
+    python = run_protocol(protocol)
+    pd.testing.assert_frame_equal(compiled.timeseries, python.timeseries, check_exact=True)
+    assert compiled.metrics == python.metrics
