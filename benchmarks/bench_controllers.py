@@ -6,8 +6,9 @@ Prints, in one run:
   the predictor at 1, 2 and 10 implicit sub-steps), 20 s each on one thread: real-time factor of
   the simulation loop (simulated s / wall s; model compile, muscle equilibrium and kernel
   loading excluded), best of ``--repeats``, against the bar (>= 50x);
-* where the time goes, per 1 ms step: the engine alone (open loop, same plant), one predictor
-  ``compute`` call (and ``internal_values``), and the rest (the runner's loop);
+* where the time goes, per 1 ms step: the engine alone (open loop, same plant) and the rest of
+  the compiled loop (the predictor's kernel); one ``compute`` call from Python for comparison,
+  and the ratio of the compiled loop to the runner's Python loop (``compute`` every period);
 * with ``--long``: ``predictor_elbow_fast`` over its 300 s (section 5.9 and ``tuned``): mean and
   std of |y_m - y| (the dissertation's 1.81 / 2.48 deg) and of |r - y|, and whether every
   sample is finite.
@@ -34,6 +35,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 CASES: tuple[tuple[str, str, str | None, tuple[str, ...]], ...] = (
     ("pid", "pid_elbow_sine", None, ()),
     ("predictor (section 5.9)", "predictor_elbow_sine", None, ()),
+    (PYTHON_LOOP := "predictor (section 5.9), Python loop", "predictor_elbow_sine", None, ()),
     ("predictor tuned", "predictor_elbow_sine", "tuned", ()),
     ("predictor tuned, 2 sub-steps", "predictor_elbow_sine", "tuned", ("controller.params.substeps=2",)),
     ("predictor tuned, 1 sub-step", "predictor_elbow_sine", "tuned", ("controller.params.substeps=1",)),
@@ -46,11 +48,17 @@ def closed_loop(repeats: int) -> dict[str, dict[str, float]]:
     from fes_bench.config import load_protocol
     from fes_bench.runner import run_protocol
 
+    from fes_bench.controllers.predictor import _PredictorBase
+
     out = {}
+    compiled_step = _PredictorBase.compiled_step
     for label, name, variant, sets in CASES:
         proto = load_protocol(ROOT / "protocols" / f"{name}.yaml", [f"simulation.duration={DURATION}", *sets], variant)
+        if label == PYTHON_LOOP:  # the runner's Python loop: compute() every period (the ratio to the compiled loop)
+            _PredictorBase.compiled_step = lambda self: None  # type: ignore[method-assign]
         run_protocol(proto)  # warm: compile / load kernels
         walls = [run_protocol(proto).info["simulation_wall_time_s"] for _ in range(repeats)]
+        _PredictorBase.compiled_step = compiled_step  # type: ignore[method-assign]
         wall = min(walls)
         out[label] = {"wall_s": wall, "rtf": DURATION / wall, "us_per_step": wall / DURATION * 1e3}
     return out
@@ -139,9 +147,11 @@ def main() -> None:
     for label, variant in (("section 5.9", None), ("tuned", "tuned")):
         compute, internals = predictor_call(variant)
         total = runs["predictor (section 5.9)" if variant is None else "predictor tuned"]["us_per_step"]
-        rest = total - step * 1e6 - (compute + internals) * 1e6
-        print(f"  predictor {label:12s} compute {compute * 1e6:5.1f} us, internal_values {internals * 1e6:4.1f} us; "
-              f"runner loop and the rest {rest:5.1f} us")
+        print(f"  predictor {label:12s} compiled loop {total:5.1f} us: engine {step * 1e6:4.1f} us, predictor "
+              f"kernel and loop {total - step * 1e6:4.1f} us (one compute() from Python: {compute * 1e6:4.1f} us, "
+              f"internal_values {internals * 1e6:4.1f} us)")
+    py, comp = runs[PYTHON_LOOP]["rtf"], runs["predictor (section 5.9)"]["rtf"]
+    print(f"  compiled loop / Python loop (section 5.9): {comp / py:.2f}x faster")
     if args.long:
         long_runs()
     print(f"\nload average after: {os.getloadavg()}")
