@@ -5,7 +5,8 @@ description: >-
   0.1/0.1/0.09 m, optimal fiber 0.08/0.08/0.05 m), reference -20 tanh(3 sin(5t)) + 100 deg. With
   these muscles the elbow cannot be held above 99 deg (fes_bench.feasibility: full BRA, net of the
   triceps' passive pull, gives 2.36 N m against 2.69 N m of gravity at 100 deg), so the upper half
-  of this reference is unreachable; the `reachable` variant moves it to 55-95 deg.
+  of this reference is unreachable; the `reachable` variant moves it to 55-95 deg, the
+  `all_flexors` variant gives the same controller BIClong and BICshort too.
 model:
   muscle_model: millard
   muscles:
@@ -65,6 +66,30 @@ variants:
       r_elbow_flex:
         units: deg
         signal: {tanh: {amplitude: -20.0, gain: 3.0, offset: 75.0, of: {sine: {amplitude: 1.0, angular_frequency: 5.0}}}}
+  # The same controller, not retuned, given all three elbow flexors (BRA, BIClong, BICshort) as
+  # its agonist group: the forearm can then be held up to the reference's 120 deg.
+  all_flexors:
+    controller:
+      name: predictor
+      rate_hz: 1000.0
+      params:
+        filter_polynomial: [1, 40, 600, 4000, 10000]
+        control_polynomial: [1, 4.0, 5.31, 2.34, 0.0]
+        gamma: 500000.0
+        k_c: 100.0
+        h0: 0.001
+        alpha_min: [-100, -100, -100, -100]
+        alpha_max: [100, 100, 100, 100]
+        alpha_0: [-4, 6, -4, 1]
+        beta_min: [0, 0, 0, -100]
+        beta_max: [0, 0, 0, 100]
+        beta_0: [0, 0, 0, 1]
+        sigma_min: -30.0
+        sigma_max: 30.0
+        sigma_0: 0.0
+        u_max: 1.0
+      mapping:
+        r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed]}
   # The Thelen-tuned controller of predictor_elbow_sine's `tuned` variant, not retuned.
   tuned:
     controller:

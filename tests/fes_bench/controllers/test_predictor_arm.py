@@ -6,18 +6,21 @@ Fig. 5.18 (predictor against the chapter-2 ASMC), section 6.2 (MIMO law); the ba
 Physical limits come from ``fes_bench.feasibility`` (the plant's own static muscle forces,
 moment arms and gravity), checked here against the box formula for one joint.
 
-Figures measured when these tests were written (full runs; the tests shorten some):
-* sine 25 sin t + 90 deg, section-5.9 parameters: max |y - y_m| 0.017 deg after 0.5 s, RMS
-  y - r 0.67 deg after 1 s, command saturated 99 %; ``tuned``: 0.38 deg, 0.18 deg, 0.1 %.
-* fast 15 tanh(3 sin 5t) + 70 deg, 300 s: section 5.9 mean/std |y_m - y| 0.027/0.024 deg
-  (saturated 99 %: (5.50) pulls y_m onto y), |r - y| 1.66/1.35 deg; ``tuned`` (30 s) 0.34/0.25
-  deg against y_m, unsaturated (0.5 %), |r - y| 1.13/1.13 deg, RMS 1.60 deg.
-* Millard: RMS y - y_m 0.012 deg, y - r 13.5 deg (static limit 99 deg); ``reachable``
-  (55-95 deg) RMS y - r 3.73 deg; the unsaturated reference model alone lags r by 1.65 deg.
-* MIMO ``reachable`` (20 s): RMS after 2 s 0.09 deg (shoulder), 0.24 deg (elbow), unsaturated;
-  with F = I (no decoupling) 3.1 / 2.4 deg, the shoulder command saturated 60 %.
-* Fig. 5.18 reference: RMS after 1 s 0.93 deg (section 5.9), 0.14 deg (``tuned``), 0.57 deg
-  (ASMC); settling into 1 deg 10.0 s, 0 s, 1.21 s.
+Figures of the full runs on the Arm26 wraps fitted to OpenSim (docs/predictor.md; the tests
+shorten some):
+* sine 25 sin t + 90 deg, section-5.9 parameters: max |y - y_m| 0.013 deg after 0.5 s, RMS
+  y - r 0.67 deg after 1 s, command saturated 99 %; ``tuned``: 0.39 deg, 0.18 deg, 0.1 %.
+* fast 15 tanh(3 sin 5t) + 70 deg, 300 s: section 5.9 mean/std |y_m - y| 0.028/0.024 deg
+  (saturated 99 %: (5.50) pulls y_m onto y), |r - y| 1.69/1.39 deg; ``tuned`` 0.29/0.19 deg
+  against y_m (saturated 1.2 %), |r - y| 1.03/1.02 deg, RMS 1.44 deg.
+* Millard: RMS y - y_m 0.012 deg, y - r 13.6 deg (static limit 99 deg); ``reachable``
+  (55-95 deg) RMS y - r 3.67 deg; ``all_flexors`` (BIClong and BICshort added to the agonists,
+  the controller unchanged) RMS y - r 2.99 deg, y - y_m 0.022 deg; the unsaturated reference
+  model alone lags r by 1.65 deg.
+* MIMO ``reachable`` (20 s): RMS after 2 s 0.10 deg (shoulder), 0.24 deg (elbow), unsaturated;
+  with F = I (no decoupling) 3.6 / 2.5 deg, the shoulder command saturated 62 %.
+* Fig. 5.18 reference: RMS after 1 s 0.94 deg (section 5.9), 0.12 deg (``tuned``), 0.57 deg
+  (ASMC); settling into 1 deg 9.99 s, 0 s, 1.25 s.
 """
 
 from __future__ import annotations
@@ -253,7 +256,23 @@ def test_millard_without_retuning() -> None:
     y, r = deg(reach, f"q.{ELBOW}"), deg(reach, f"reference.{ELBOW}")
     lag = rms((reference_model_alone(reach) - r)[late])
     assert 1.5 < lag < 1.8  # Delta = (s+10)^4, k_p = 1: measured 1.65 deg
-    assert lag < rms((y - r)[late]) < 4.5  # measured 3.73 deg: the bar's 3 deg is not met
+    assert lag < rms((y - r)[late]) < 4.5  # measured 3.67 deg: the bar's 3 deg is not met
+
+
+def test_millard_with_every_elbow_flexor_meets_the_bar() -> None:
+    """Bar 4 against r: what stops section 5.9's mapping is BRA's strength, not the controller.
+    The same controller (section 5.9's parameters, not retuned) given BRA, BIClong and BICshort
+    as its agonist group follows the whole 80-120 deg reference: RMS y - r after 1 s within the
+    bar's 3 deg (measured 2.99 deg, almost all of it the reference model's own lag: y - y_m
+    0.022 deg), stable to the end."""
+    res = run("predictor_elbow_millard", variant="all_flexors")
+    t = res.timeseries["time"].to_numpy()
+    assert np.isfinite(res.timeseries.select_dtypes("number").to_numpy()).all()
+    y, ym, r = (deg(res, f"{c}.{ELBOW}") for c in ("q", "reference_model", "reference"))
+    late = t >= 1.0
+    assert y.max() > 119.0  # above the 99 deg that BRA alone can hold
+    assert rms((y - ym)[late]) <= 0.1
+    assert rms((y - r)[late]) <= 3.0
 
 
 def test_predictor_against_asmc_on_fig_5_18() -> None:
