@@ -354,5 +354,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_FAILURE
 
 
+def console_main() -> None:
+    """The ``fes-bench`` console script: ``main``, then exit without the collector's final passes.
+
+    ``gc.freeze()`` moves every live object (the whole imported NumPy/SciPy/numba/pandas stack)
+    out of the collector's reach, so interpreter shutdown does not traverse it: about 0.5-1 s
+    less per command on this machine. Everything the command wrote is closed by then.
+    """
+    import gc
+
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()
