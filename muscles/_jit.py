@@ -27,12 +27,14 @@ def kernel(fn: F) -> F:
     return _numba.njit(cache=True, nogil=True, fastmath=False)(fn)  # type: ignore[return-value]
 
 
-def invalidate_stale_caches(cache_dirs: list[str], sources: list[str]) -> None:
+def invalidate_stale_caches(cache_dirs: list[str], sources: list[str], prefix: str = "",
+                            stamp_name: str = "numba-sources.sha256") -> None:
     """Drop numba's on-disk caches in ``cache_dirs`` when any of ``sources`` changed.
 
     numba re-validates a cached function only against its own file, not against the
     kernels it inlines from other modules; a fingerprint of every source involved (files, or
-    directories meaning their ``.py`` files), kept next to the caches, closes that gap.
+    directories meaning their ``.py`` files), kept next to the caches as ``stamp_name``, closes
+    that gap. Only cache files whose name starts with ``prefix`` are dropped.
     """
     import hashlib
     import os
@@ -50,7 +52,7 @@ def invalidate_stale_caches(cache_dirs: list[str], sources: list[str]) -> None:
     stamp = digest.hexdigest()
     for d in cache_dirs:
         cache = os.path.join(d, "__pycache__")
-        path = os.path.join(cache, "numba-sources.sha256")
+        path = os.path.join(cache, stamp_name)
         try:
             with open(path) as fh:
                 if fh.read().strip() == stamp:
@@ -60,7 +62,7 @@ def invalidate_stale_caches(cache_dirs: list[str], sources: list[str]) -> None:
         try:
             os.makedirs(cache, exist_ok=True)
             for name in os.listdir(cache):
-                if name.endswith((".nbi", ".nbc")):
+                if name.startswith(prefix) and name.endswith((".nbi", ".nbc")):
                     try:
                         os.remove(os.path.join(cache, name))
                     except OSError:

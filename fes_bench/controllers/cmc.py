@@ -45,7 +45,6 @@ in every optimisation, here they enter only when the muscles cannot reach ``qdd*
 
 from __future__ import annotations
 
-import hashlib
 import math
 import os
 from dataclasses import dataclass
@@ -56,6 +55,7 @@ import numba
 import numpy as np
 
 from muscles import kernels as mk
+from muscles._jit import invalidate_stale_caches
 from muscles.activation import activation_step
 
 from .base import (
@@ -77,34 +77,8 @@ def _drop_stale_caches() -> None:
     import muscles
 
     here = os.path.dirname(os.path.abspath(__file__))
-    mdir = os.path.dirname(os.path.abspath(muscles.__file__))
-    digest = hashlib.sha256()
-    for path in [os.path.abspath(__file__)] + sorted(
-        os.path.join(mdir, n) for n in os.listdir(mdir) if n.endswith(".py")
-    ):
-        with open(path, "rb") as fh:
-            digest.update(os.path.basename(path).encode() + b"\0" + fh.read())
-    stamp = digest.hexdigest()
-    cache = os.path.join(here, "__pycache__")
-    path = os.path.join(cache, "cmc-numba-sources.sha256")
-    try:
-        with open(path) as fh:
-            if fh.read().strip() == stamp:
-                return
-    except OSError:
-        pass
-    try:
-        os.makedirs(cache, exist_ok=True)
-        for name in os.listdir(cache):
-            if name.startswith("cmc.") and name.endswith((".nbi", ".nbc")):
-                try:
-                    os.remove(os.path.join(cache, name))
-                except OSError:
-                    pass
-        with open(path, "w") as fh:
-            fh.write(stamp)
-    except OSError:  # read-only install: numba then compiles in memory
-        pass
+    invalidate_stale_caches([here], [os.path.abspath(__file__), os.path.dirname(os.path.abspath(muscles.__file__))],
+                            prefix="cmc.", stamp_name="cmc-numba-sources.sha256")
 
 
 _drop_stale_caches()
