@@ -40,3 +40,7 @@ llvm.load_library_permanently(LIBRARY_PATH)
 mj_step1 = types.ExternalFunction("mj_step1", types.void(types.intp, types.intp))
 #: mj_step2(const mjModel*, mjData*): forces, acceleration and integration to the next state.
 mj_step2 = types.ExternalFunction("mj_step2", types.void(types.intp, types.intp))
+#: mj_kinematics(const mjModel*, mjData*): body, site and geom poses from qpos.
+mj_kinematics = types.ExternalFunction("mj_kinematics", types.void(types.intp, types.intp))
+#: mj_tendon(const mjModel*, mjData*): tendon lengths, paths and wrap points (after kinematics).
+mj_tendon = types.ExternalFunction("mj_tendon", types.void(types.intp, types.intp))

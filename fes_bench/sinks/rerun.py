@@ -43,6 +43,7 @@ from arm_models.arm26 import ARM26_JOINTS, CompiledArm, compile_model
 
 from ..config import Protocol, dump_protocol
 from ..runner import LiveRecord, RunObserver, RunResult
+from ._scene_kernel import scene_frames
 from .blueprint import COMPANION_COLOR, Camera, SeriesGroup, default_blueprint, signal_layout
 
 APPLICATION_ID = "fes-bench"
@@ -250,53 +251,34 @@ class ArmScene:
         return _Bone(m.body(m.geom_bodyid[g]).name, m.geom(g).name, end, np.array([x, y, z, w]), 2.0 * half,
                      float(m.geom_size[g, 0]), rgba)  # type: ignore[arg-type]
 
-    def _set(self, q: np.ndarray) -> None:
-        self.data.qpos[self.qpos_adr] = q
-        mujoco.mj_kinematics(self.model, self.data)
-
     def body_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Body translations (F, B, 3) and xyzw quaternions (F, B, 4) at postures ``q`` (F, J) rad,
         joints ordered as ``self.joints``."""
-        q = np.atleast_2d(q)
-        pos = np.empty((len(q), len(self.bodies), 3))
-        quat = np.empty((len(q), len(self.bodies), 4))
-        for f, qf in enumerate(q):
-            self._set(qf)
-            pos[f] = self.data.xpos[self.body_ids]
-            quat[f] = self.data.xquat[self.body_ids][:, [1, 2, 3, 0]]
-        return pos, quat
+        raw = self._evaluate(q, tendons=False)
+        return raw[0], raw[1][..., [1, 2, 3, 0]]
+
+    def _evaluate(self, q: np.ndarray, tendons: bool) -> tuple[np.ndarray, ...]:
+        """``scene_frames`` at postures ``q`` (F, J): body poses (wxyz), sites, wrap geoms' poses
+        and the wrap points and their bookkeeping per frame."""
+        m, d = self.model, self.data
+        q = np.ascontiguousarray(np.atleast_2d(q), dtype=np.float64)
+        nf, nb, ng = len(q), len(self.body_ids), len(self.wrap_geoms)
+        nt = nf if tendons else 0
+        out = (np.empty((nf, nb, 3)), np.empty((nf, nb, 4)), np.empty((nt, m.nsite, 3)), np.empty((nt, ng, 3)),
+               np.empty((nt, ng, 9)), np.empty((nt, m.nwrap, 6)), np.empty((nt, m.nwrap, 2), dtype=np.int32),
+               np.empty((nt, m.ntendon), dtype=np.int32), np.empty((nt, m.ntendon), dtype=np.int32))
+        scene_frames(m._address, d._address, d.qpos, self.qpos_adr, q, d.xpos, d.xquat, d.site_xpos, d.geom_xpos,
+                     d.geom_xmat, d.wrap_xpos, d.wrap_obj, d.ten_wrapadr, d.ten_wrapnum, self.body_ids,
+                     self.wrap_geoms, tendons, *out)
+        return out
 
     def frames(self, q: np.ndarray) -> SceneFrames:
         """Bodies and tendon paths at postures ``q`` (F, J) rad, joints ordered as ``self.joints``."""
-        m, d = self.model, self.data
-        q = np.atleast_2d(q)
-        nf = len(q)
-        xpos = np.empty((nf, m.nbody, 3))
-        xquat = np.empty((nf, m.nbody, 4))
-        sites = np.empty((nf, m.nsite, 3))
-        geom_pos = np.empty((nf, m.ngeom, 3))
-        geom_mat = np.empty((nf, m.ngeom, 9))
-        wxpos = np.empty((nf, m.nwrap, 6))
-        wobj = np.empty((nf, m.nwrap, 2), dtype=np.int32)
-        wadr = np.empty((nf, m.ntendon), dtype=np.int32)
-        wnum = np.empty((nf, m.ntendon), dtype=np.int32)
-        for f, qf in enumerate(q):  # whole arrays per frame (cheap copies), indexed afterwards
-            d.qpos[self.qpos_adr] = qf
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_tendon(m, d)  # paths and lengths need positions only (no mj_comPos)
-            xpos[f] = d.xpos
-            xquat[f] = d.xquat
-            sites[f] = d.site_xpos
-            geom_pos[f] = d.geom_xpos
-            geom_mat[f] = d.geom_xmat
-            wxpos[f] = d.wrap_xpos
-            wobj[f] = d.wrap_obj
-            wadr[f] = d.ten_wrapadr
-            wnum[f] = d.ten_wrapnum
-        pos = xpos[:, self.body_ids]
-        quat = xquat[:, self.body_ids][..., [1, 2, 3, 0]]
-        gpos = geom_pos[:, self.wrap_geoms]
-        gmat = geom_mat[:, self.wrap_geoms].reshape(nf, len(self.wrap_geoms), 3, 3)
+        m = self.model
+        pos, quat, sites, gpos, gmat, wxpos, wobj, wadr, wnum = self._evaluate(q, tendons=True)
+        nf = len(pos)
+        quat = quat[..., [1, 2, 3, 0]]
+        gmat = gmat.reshape(nf, len(self.wrap_geoms), 3, 3)
         wxpos = wxpos.reshape(nf, 2 * m.nwrap, 3)
         wobj = wobj.reshape(nf, 2 * m.nwrap)
         strips = {}

@@ -236,6 +236,27 @@ def test_tendon_paths_follow_mujoco_over_the_workspace():
     assert wrapped > 100  # the wrapping branch was exercised
 
 
+def test_scene_kernel_is_mujocos_python_api():
+    """The compiled per-frame loop (``scene_frames``) gives exactly what the bindings give:
+    body poses from ``mj_kinematics`` and wrap points from ``mj_tendon``, frame by frame."""
+    model = compile_model(dataclasses.replace(default_spec(), locked_joints={}))
+    scene = ArmScene(model, ARM26_MUSCLES)
+    q = np.random.default_rng(1).uniform([-1.5, 0.0], [3.0, 2.6], (50, 2))
+    pos, quat = scene.body_poses(q)
+    raw = scene._evaluate(q, tendons=True)
+    data = mujoco.MjData(model)
+    for f, qf in enumerate(q):
+        data.qpos[scene.qpos_adr] = qf
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_tendon(model, data)
+        np.testing.assert_array_equal(pos[f], data.xpos[scene.body_ids])
+        np.testing.assert_array_equal(quat[f], data.xquat[scene.body_ids][:, [1, 2, 3, 0]])
+        np.testing.assert_array_equal(raw[2][f], data.site_xpos)
+        np.testing.assert_array_equal(raw[5][f], data.wrap_xpos)
+        np.testing.assert_array_equal(raw[7][f], data.ten_wrapadr)
+        np.testing.assert_array_equal(raw[8][f], data.ten_wrapnum)
+
+
 def test_band_power_of_a_sine():
     fs, amp = 1000.0, 2.0
     t = np.arange(0, 4.0, 1 / fs)
