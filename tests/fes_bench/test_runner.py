@@ -109,3 +109,33 @@ def test_compiled_loop_is_the_python_loop(monkeypatch, name, variant, sets):
     python = run_protocol(protocol)
     pd.testing.assert_frame_equal(compiled.timeseries, python.timeseries, check_exact=True)
     assert compiled.metrics == python.metrics
+
+
+def test_compiled_loop_in_chunks_for_observers_and_progress():
+    """With a live observer or a progress callback the compiled loop runs in chunks: the rows an
+    observer is told about only grow, every row it is told about is final (as recorded at the
+    end), and the run is the one without observers, bit for bit."""
+    from fes_bench.runner import RunObserver
+
+    protocol = load_protocol(ROOT / "protocols" / "predictor_elbow_sine.yaml", ["simulation.duration=1.0"])
+    plain = run_protocol(protocol)
+
+    class Watcher(RunObserver):
+        def __init__(self) -> None:
+            self.done: list[int] = []
+            self.seen: list[np.ndarray] = []
+
+        def update(self, record) -> None:
+            self.done.append(record.rows_done)
+            self.seen.append(record.columns(0, record.rows_done)["q.r_elbow_flex"].copy())
+
+    watcher, fractions = Watcher(), []
+    watched = run_protocol(protocol, progress=fractions.append, observer=watcher)
+    pd.testing.assert_frame_equal(watched.timeseries, plain.timeseries, check_exact=True)
+    steps = protocol.simulation.steps
+    assert watcher.done == sorted(watcher.done) and watcher.done[-1] == steps + 1
+    assert len(watcher.done) >= 10  # chunks, not one call for the whole run
+    final = plain.timeseries["q.r_elbow_flex"].to_numpy()
+    for seen in watcher.seen:
+        np.testing.assert_array_equal(seen, final[: len(seen)])
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
