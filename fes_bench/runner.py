@@ -609,7 +609,7 @@ def warm_up() -> None:
     """Load the compiled kernels now (numba's first use costs ~0.5 s in a fresh process).
 
     Study workers call it while the parent prepares the study, so that the first run does
-    not pay for it.
+    not pay for it (once per process: a worker forked from a warmed fork server skips it).
     """
     global _WARM
     if _WARM:
@@ -622,3 +622,4 @@ def warm_up() -> None:
                 "reference": {"r_elbow_flex": {"units": "deg", "signal": {"constant": {"value": 0.0}}}},
                 "controller": {"name": "pid", "mapping": {"r_elbow_flex": {"agonists": ["BRA"]}}}}
         run_protocol(protocol_from_tree(tree))
+    _WARM = True
