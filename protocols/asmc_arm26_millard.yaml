@@ -72,5 +72,29 @@ variants:
         error_boundary: 0.017453292519943295  # 1 deg
         fiber_state: tendon_force
         backstepping: {fiber_length_gain: 0.5}
+  # One controller for both plants (bar 3's "controller unchanged"): section 2.5's shoulder gain,
+  # the elbow C = 4 of Fig. 2.7's gains, eps = 1 deg, the nominal fiber state taken from the
+  # measured tendon forces and a 0.5 m/s fiber-length gain (docs/asmc.md, "On the MuJoCo arm").
+  # The same block in asmc_arm26_tracking.yaml (Thelen) and asmc_arm26_millard.yaml (Millard).
+  plant_agnostic:
+    reference:
+      r_shoulder_elev:
+        units: deg
+        signal: {sine: {amplitude: 6.0, angular_frequency: 0.5, offset: 4.0}}
+      r_elbow_flex:
+        units: deg
+        signal: {sine: {amplitude: 30.0, angular_frequency: 1.0, offset: 70.0}}
+    controller:
+      name: asmc
+      rate_hz: 1000.0
+      params:
+        arm: nominal
+        nominal_muscle_model: thelen
+        c: {r_shoulder_elev: 11.0, r_elbow_flex: 4.0}
+        p_alpha: 2.0
+        p_beta: 50.0
+        error_boundary: 0.017453292519943295  # 1 deg
+        fiber_state: tendon_force
+        backstepping: {fiber_length_gain: 0.5}
 outputs:
   folder: runs/asmc_arm26_millard

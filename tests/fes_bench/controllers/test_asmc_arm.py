@@ -287,6 +287,23 @@ def test_millard_protocols() -> None:
     assert err[t >= 2.0].max(axis=0).tolist() <= [3.0, 3.0]
 
 
+def test_one_controller_for_both_plants() -> None:
+    """Bar 3 as worded, "controller unchanged": the ``plant_agnostic`` controller (section 2.5's
+    shoulder gain, Fig. 2.7's elbow C = 4, eps = 1 deg, force feedback in the backstepping) is
+    one block, the same in the Thelen and the Millard protocol, and it meets bar 2's 1.5 deg on
+    Thelen and bar 3's 3 deg on Millard (measured 0.55 / 0.52 and 0.33 / 0.69 deg for t >= 2 s),
+    its excitations inside [0, 1] (nothing for the runner to clip)."""
+    thelen, millard = (protocol(n, "plant_agnostic") for n in ("asmc_arm26_tracking", "asmc_arm26_millard"))
+    assert thelen.controller == millard.controller
+    assert (thelen.model.muscle_model, millard.model.muscle_model) == ("thelen", "millard")
+    for p, bar in ((thelen, 1.5), (millard, 3.0)):
+        result = run_protocol(p)
+        t, err = errors_deg(result)
+        assert err[t >= 2.0].max(axis=0).tolist() <= [bar, bar], p.model.muscle_model
+        for m, effort in result.metrics["effort"].items():
+            assert effort["saturated_fraction"] == 0.0, m
+
+
 # ----------------------------------------------------------------------------- one joint locked
 def test_locked_shoulder_reduces_eq_2_1_to_the_elbow_row() -> None:
     # With the shoulder welded at q_s, eq. 2.1 leaves M22 qdd_e + h qd_s^2 + G_e = tau_e with
