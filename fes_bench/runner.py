@@ -27,7 +27,6 @@ from .controllers import CONTROLLERS, Controller, ControllerContext, Observation
 from .controllers.base import OBSERVES_FULL_STATE
 from .engine import Engine
 from .engine import _advance as _engine_advance
-from .engine import _views as _engine_views
 from .metrics import effort_metrics, total_variation_rate, tracking_metrics
 from .plant import build_engine
 from .schema import Problems, convert_dataclass
@@ -165,51 +164,10 @@ def _combine_advance(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_
     return status, steps, index, applied_cmd
 
 
-_COMPILED_LOOPS: dict[Any, Callable] = {}
+def _has_compiled_loop(kernel: Callable) -> bool:
+    from .compiled_loops import compiled_loop
 
-
-def _compiled_loop(kernel: Callable) -> Callable:
-    """The runner's loop over whole controller periods, compiled around one controller kernel.
-
-    Each period does exactly what the Python loop's fast path does (ideal sensor, no voluntary
-    drive): read the controlled angles, ``kernel`` (see ``CompiledStep``), the command at
-    ``command_index``, then ``_combine_advance``, the engine clock and the internals' rows.
-    (A factory rather than a function taking ``kernel``: numba caches closures over a kernel.)
-    Returns ``(status, steps, index, k, t, applied_cmd)``: on a divergence, the period ``k``
-    that diverged and the clock before it.
-    """
-    loop = _COMPILED_LOOPS.get(kernel)
-    if loop is not None:
-        return loop
-
-    @numba.njit(cache=True, nogil=True)
-    def loop(k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
-             r, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
-             addr, idx, params, state, no_torque, h, t, out, limits, meas_log, qadr):
-        qpos = _engine_views(addr, idx)[0]
-        p = qadr.shape[0]
-        for k in range(k0, k1, every):
-            n = min(every, nsteps - k)
-            stop = k + n + 1 if k + n == nsteps else k + n
-            y = np.empty(p)
-            for j in range(p):
-                y[j] = qpos[qadr[j]]
-            kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
-            cmd = cstate[command_index]
-            status, steps, index, applied_cmd = _combine_advance(
-                mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
-                addr, idx, params, state, no_torque, h, t, out, limits, y, meas_log)
-            if status != 0:
-                return status, steps, index, k, t, applied_cmd
-            t += steps * h
-            for c in range(internal_index.shape[0]):
-                v = cstate[internal_index[c]]
-                for row in range(k, stop):
-                    internal_log[row, c] = v
-        return 0, 0, 0, k1, t, applied_cmd
-
-    _COMPILED_LOOPS[kernel] = loop
-    return loop
+    return compiled_loop(kernel) is not None
 
 
 class _TrueAngles:
@@ -411,10 +369,13 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
                 live.rows_done = stop
                 observer.update(live)
             step = controller.compiled_step() if k == 0 and compilable else None
-            if step is not None and step.internal_index.shape[0] == int_state["log"].shape[1]:
+            if (step is not None and step.internal_index.shape[0] == int_state["log"].shape[1]
+                    and _has_compiled_loop(step.kernel)):
                 # every later period in one compiled loop (chunks when someone watches)
                 chunk = nsteps if progress is None and observer is None else every * report_every
-                loop = _compiled_loop(step.kernel)
+                from .compiled_loops import compiled_loop
+
+                loop = compiled_loop(step.kernel)
                 k_next = every
                 while k_next < nsteps:
                     k_end = min(nsteps, k_next + chunk)
