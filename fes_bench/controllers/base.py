@@ -130,7 +130,8 @@ class Controller(abc.ABC):
         """This controller's period as a compiled kernel, for the runner's compiled loop.
 
         ``None`` (the default): the runner calls ``compute`` every period. Called after the
-        first ``compute``; every later period must then be exactly what the kernel does.
+        first ``compute``; every later period must then be exactly what the kernel does. The
+        runner uses it only when ``fes_bench.compiled_loops`` has a loop for the kernel.
         """
         return None
 
