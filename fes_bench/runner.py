@@ -164,6 +164,36 @@ def _combine_advance(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_
     return status, steps, index, applied_cmd
 
 
+def _compiled_periods(step: Any, engine: Engine, times: list[float], nsteps: int, every: int, chunk: int,
+                      before: tuple, middle: tuple, after: tuple, applied_cmd: np.ndarray,
+                      on_chunk: Callable[[int, int], None]) -> None:
+    """Periods ``every, 2 every, ...`` of a run in the controller kernel's compiled loop.
+
+    ``chunk`` physics steps per call; after each call the engine clock and the controller's
+    sample time are brought up to date and ``on_chunk(k_last, rows_done)`` is told how far the
+    run got. The loop's arguments are ``(k0, k1, every, nsteps, *before, applied_cmd, *middle,
+    t, *after)`` (``fes_bench.compiled_loops``). A divergence raises ``SimulationDiverged`` as
+    the Python loop does.
+    """
+    from .compiled_loops import compiled_loop
+
+    loop = compiled_loop(step.kernel)
+    k_next = every
+    while k_next < nsteps:
+        k_end = min(nsteps, k_next + chunk)
+        status, steps, index, k_at, t_end, applied_cmd = loop(k_next, k_end, every, nsteps, *before, applied_cmd,
+                                                              *middle, engine.time, *after)
+        engine.time = t_end
+        engine.data.time = t_end
+        if status != 0:
+            step.finish(times[k_at])
+            engine.finish_advance(steps, status, index)  # raises
+        k_last = ((k_end - 1) // every) * every
+        step.finish(times[k_last])
+        k_next = k_last + every
+        on_chunk(k_last, min(nsteps + 1, k_next + (1 if k_next >= nsteps else 0)))
+
+
 def _has_compiled_loop(kernel: Callable) -> bool:
     from .compiled_loops import compiled_loop
 
@@ -371,33 +401,22 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
             step = controller.compiled_step() if k == 0 and compilable else None
             if (step is not None and step.internal_index.shape[0] == int_state["log"].shape[1]
                     and _has_compiled_loop(step.kernel)):
-                # every later period in one compiled loop (chunks when someone watches)
-                chunk = nsteps if progress is None and observer is None else every * report_every
-                from .compiled_loops import compiled_loop
-
-                loop = compiled_loop(step.kernel)
-                k_next = every
-                while k_next < nsteps:
-                    k_end = min(nsteps, k_next + chunk)
-                    status, steps, index, k_at, t_end, applied_cmd = loop(
-                        k_next, k_end, every, nsteps, step.state, step.ints, step.blob, step.metrics,
-                        step.command_index, step.internal_index, int_state["log"], r, applied_cmd, mode, pos, neg,
-                        passive, zeros_m, requested, applied, cmd_log, fes_log, ka0, ka1, ka2, ka3, ka4, h,
-                        engine.time, out, ka5, meas_log, qadr_ctrl)
-                    engine.time = t_end
-                    engine.data.time = t_end
-                    if status != 0:
-                        step.finish(times[k_at])
-                        engine.finish_advance(steps, status, index)
-                    k_last = ((k_end - 1) // every) * every
-                    step.finish(times[k_last])
-                    k_next = k_end if k_end % every == 0 else k_last + every
-                    rows = min(nsteps + 1, k_last + every + (1 if k_last + every >= nsteps else 0))
+                def on_chunk(k_last: int, rows: int) -> None:
                     if progress is not None:
                         progress(k_last / nsteps)
                     if observer is not None:
                         live.rows_done = rows
                         observer.update(live)
+
+                # every later period in one compiled loop (chunks when someone watches)
+                _compiled_periods(
+                    step, engine, times, nsteps, every,
+                    nsteps if progress is None and observer is None else every * report_every,
+                    (step.state, step.ints, step.blob, step.metrics, step.command_index, step.internal_index,
+                     int_state["log"], r),
+                    (mode, pos, neg, passive, zeros_m, requested, applied, cmd_log, fes_log, ka0, ka1, ka2, ka3,
+                     ka4, h),
+                    (out, ka5, meas_log, qadr_ctrl), applied_cmd, on_chunk)
                 break
             continue
         else:
