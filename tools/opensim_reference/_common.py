@@ -1,8 +1,10 @@
 """Shared helpers for the OpenSim 4.6 reference scripts (run with /work/osim-venv, not the project venv).
 
 These scripts need the ``opensim`` Python package (cp311 wheel from PyPI); the project itself
-never imports OpenSim. Every script takes ``--model`` (path to Arm26 ``arm26.osim``); those that
-write files take ``--out`` (output folder, default ``tests/data/opensim_extra``).
+never imports OpenSim. Every script takes ``--model`` (path to Arm26 ``arm26.osim``, default the
+project's copy ``arm_models/data/arm26.osim``), ``--shipped`` (the folder of the shipped OpenSim
+reference files it first reproduces, default ``tests/data``, their copies in the project) and
+``--out`` (output folder, default ``tests/data/opensim_extra``).
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ MUSCLES: tuple[str, ...] = ("TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort"
 SHOULDER: str = "r_shoulder_elev"
 ELBOW: str = "r_elbow_flex"
 REPO_ROOT: Path = Path(__file__).resolve().parents[2]
-DEFAULT_MODEL: Path = Path("/work/shared/reference/arm26.osim")
+DEFAULT_MODEL: Path = REPO_ROOT / "arm_models" / "data" / "arm26.osim"
+DEFAULT_SHIPPED: Path = REPO_ROOT / "tests" / "data"
 DEFAULT_OUT: Path = REPO_ROOT / "tests" / "data" / "opensim_extra"
 
 def parse_args(
@@ -29,6 +32,8 @@ def parse_args(
     if add_arguments is not None:
         add_arguments(parser)
     parser.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="arm26.osim path")
+    parser.add_argument("--shipped", type=Path, default=DEFAULT_SHIPPED,
+                        help="folder of the shipped OpenSim reference files (reproduced first)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)

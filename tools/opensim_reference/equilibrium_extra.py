@@ -13,8 +13,7 @@ Before writing, it recomputes the shipped grid (shoulder 0 and 90 deg, elbow 0..
 
 Run (OpenSim venv, a few seconds)::
 
-    /work/osim-venv/bin/python tools/opensim_reference/equilibrium_extra.py \
-        --model /work/shared/reference/arm26.osim --out tests/data/opensim_extra
+    /work/osim-venv/bin/python tools/opensim_reference/equilibrium_extra.py --out tests/data/opensim_extra
 """
 
 from __future__ import annotations
@@ -85,9 +84,9 @@ def equilibrium_rows(
     return rows
 
 
-def check_shipped(model_path: Path) -> None:
+def check_shipped(model_path: Path, shipped_dir: Path) -> None:
     """Stop unless the shipped equilibrium grid is reproduced exactly (same floats, same order)."""
-    shipped = model_path.parent / "arm26_equilibrium_opensim.csv"
+    shipped = shipped_dir / "arm26_equilibrium_opensim.csv"
     with shipped.open() as f:
         reader = csv.reader(f)
         header = next(reader)
@@ -108,7 +107,7 @@ def check_shipped(model_path: Path) -> None:
 def main() -> None:
     args = parse_args(__doc__)
     quiet_logs()
-    check_shipped(args.model)
+    check_shipped(args.model, args.shipped)
     rows: list[Row] = []
     for kind in ("thelen", "millard"):
         rows += equilibrium_rows(kind, args.model, [-45, 45, 135], list(range(5, 126, 20)), [0.05, 0.5, 0.9])

@@ -21,7 +21,7 @@ matches the shipped files within the tolerances in ``VERIFY_TOLERANCE``.
 Run (OpenSim venv; pins itself to one core; about a minute)::
 
     /work/osim-venv/bin/python tools/opensim_reference/forward.py --verify \
-        --model /work/shared/reference/arm26.osim --out tests/data/opensim_extra
+        --out tests/data/opensim_extra
 """
 
 from __future__ import annotations
@@ -116,7 +116,7 @@ CASES: dict[str, Case] = {
             {SHOULDER: 0.0, ELBOW: math.radians(60.0)},
             (SHOULDER,),
             4.0,
-            "shipped reference case (/work/shared/reference), rerun only to verify the set-up",
+            "shipped reference case (tests/data/forward_elbow_slow_*), rerun only to verify the set-up",
             shipped=True,
         ),
         Case(
@@ -310,11 +310,11 @@ def write_csv(path: Path, table: np.ndarray) -> None:
             f.write(repr(float(row[0])) + "," + ",".join(f"{v:.8g}" for v in row[1:]) + "\n")
 
 
-def verify_shipped(model_path: Path) -> dict[str, dict[str, float]]:
+def verify_shipped(model_path: Path, shipped_dir: Path) -> dict[str, dict[str, float]]:
     """Rerun ``elbow_slow`` and compare with the shipped files; stop when out of tolerance."""
     report: dict[str, dict[str, float]] = {}
     for kind in MODELS:
-        shipped_path = model_path.parent / f"forward_elbow_slow_{kind}_opensim.csv"
+        shipped_path = shipped_dir / f"forward_elbow_slow_{kind}_opensim.csv"
         with shipped_path.open() as f:
             header = f.readline().strip().split(",")
         if tuple(header) != COLUMNS:
@@ -393,7 +393,7 @@ def main() -> None:
     quiet_logs()
     pin_one_core()
     if args.verify:
-        verify_shipped(args.model)
+        verify_shipped(args.model, args.shipped)
     cases_out: dict[str, object] = {
         "model": "arm26.osim (opensim-models Models/Arm26); millard = Thelen2003Muscle swapped for "
         "Millard2012EquilibriumMuscle, see README",

@@ -11,8 +11,7 @@ matches the shipped file bit for bit (pass ``--shipped`` to point at it).
 
 Run (OpenSim venv, one thread)::
 
-    /work/osim-venv/bin/python tools/opensim_reference/geometry_dense.py \
-        --model /work/shared/reference/arm26.osim --out tests/data/opensim_extra
+    /work/osim-venv/bin/python tools/opensim_reference/geometry_dense.py --out tests/data/opensim_extra
 """
 
 from __future__ import annotations
@@ -88,7 +87,7 @@ def main() -> None:
     quiet_logs()
     model = load_thelen(args.model)
     state = model.initSystem()
-    shipped = args.model.parent / "arm26_geometry_opensim.csv"
+    shipped = args.shipped / "arm26_geometry_opensim.csv"
     check_shipped(geometry_rows(model, state, list(range(-90, 181, 30)), list(range(0, 131, 10))), shipped)
     rows = geometry_rows(model, state, list(range(-90, 181, 5)), list(range(0, 131, 5)))
     out = args.out / "arm26_geometry_dense_opensim.csv"

@@ -17,8 +17,7 @@ the load average before and after is recorded; figures taken under load are slow
 
 Run (OpenSim venv; about 10 minutes on one core)::
 
-    /work/osim-venv/bin/python tools/opensim_reference/speed.py \
-        --model /work/shared/reference/arm26.osim --out tests/data/opensim_extra
+    /work/osim-venv/bin/python tools/opensim_reference/speed.py --out tests/data/opensim_extra
 """
 
 from __future__ import annotations

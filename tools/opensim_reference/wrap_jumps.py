@@ -7,8 +7,8 @@ is written; the findings are recorded in ``tests/data/opensim_extra/README.md``.
 
 Run (OpenSim venv, about a minute on one core)::
 
-    /work/osim-venv/bin/python tools/opensim_reference/wrap_jumps.py \
-        --model /work/shared/reference/arm26.osim
+    /work/osim-venv/bin/python tools/opensim_reference/wrap_jumps.py
+
 """
 
 from __future__ import annotations
