@@ -166,11 +166,11 @@ def _combine_advance(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_
 
 def _compiled_periods(step: Any, engine: Engine, times: list[float], nsteps: int, every: int, chunk: int,
                       before: tuple, middle: tuple, after: tuple, applied_cmd: np.ndarray,
-                      on_chunk: Callable[[int, int], None]) -> None:
+                      report: Callable[[int, int], None]) -> None:
     """Periods ``every, 2 every, ...`` of a run in the controller kernel's compiled loop.
 
     ``chunk`` physics steps per call; after each call the engine clock and the controller's
-    sample time are brought up to date and ``on_chunk(k_last, rows_done)`` is told how far the
+    sample time are brought up to date and ``report(k_last, rows_done)`` is told how far the
     run got. The loop's arguments are ``(k0, k1, every, nsteps, *before, applied_cmd, *middle,
     t, *after)`` (``fes_bench.compiled_loops``). A divergence raises ``SimulationDiverged`` as
     the Python loop does.
@@ -191,7 +191,7 @@ def _compiled_periods(step: Any, engine: Engine, times: list[float], nsteps: int
         k_last = ((k_end - 1) // every) * every
         step.finish(times[k_last])
         k_next = k_last + every
-        on_chunk(k_last, min(nsteps + 1, k_next + (1 if k_next >= nsteps else 0)))
+        report(k_last, min(nsteps + 1, k_next + (1 if k_next >= nsteps else 0)))
 
 
 def _has_compiled_loop(kernel: Callable) -> bool:
@@ -341,6 +341,14 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
         if log.shape[1]:
             log[k:stop] = ctrl.internal_values()
 
+    def report(k_done: int, rows: int, tick: bool = True) -> None:
+        """Rows below ``rows`` are recorded: tell the live observer; the progress bar on ``tick``."""
+        if progress is not None and tick:
+            progress(k_done / nsteps)
+        if observer is not None:
+            live.rows_done = rows
+            observer.update(live)
+
     qadr_ctrl = engine._qadr[jidx]
     ideal_sensor = sensor.ideal
     data_qpos = engine.data.qpos
@@ -393,21 +401,10 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
                 ka0, ka1, ka2, ka3, ka4, h, engine.time, out, ka5, y, meas_log)
             engine.finish_advance(steps, status, index)
             _record_internals(controller, k, stop)
-            if progress is not None and (k // every) % report_every == 0:
-                progress(k / nsteps)
-            if observer is not None:
-                live.rows_done = stop
-                observer.update(live)
+            report(k, stop, (k // every) % report_every == 0)
             step = controller.compiled_step() if k == 0 and compilable else None
             if (step is not None and step.internal_index.shape[0] == int_state["log"].shape[1]
                     and _has_compiled_loop(step.kernel)):
-                def on_chunk(k_last: int, rows: int) -> None:
-                    if progress is not None:
-                        progress(k_last / nsteps)
-                    if observer is not None:
-                        live.rows_done = rows
-                        observer.update(live)
-
                 # every later period in one compiled loop (chunks when someone watches)
                 _compiled_periods(
                     step, engine, times, nsteps, every,
@@ -416,7 +413,7 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
                      int_state["log"], r),
                     (mode, pos, neg, passive, zeros_m, requested, applied, cmd_log, fes_log, ka0, ka1, ka2, ka3,
                      ka4, h),
-                    (out, ka5, meas_log, qadr_ctrl), applied_cmd, on_chunk)
+                    (out, ka5, meas_log, qadr_ctrl), applied_cmd, report)
                 break
             continue
         else:
@@ -430,11 +427,7 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
         engine.advance(applied[k:stop], n, out, k, tq)
         meas_log[k:stop] = y
         _record_internals(controller, k, stop)
-        if progress is not None and (k // every) % report_every == 0:
-            progress(k / nsteps)
-        if observer is not None:
-            live.rows_done = stop
-            observer.update(live)
+        report(k, stop, (k // every) % report_every == 0)
     loop_wall = time.perf_counter() - loop0
     wall = time.perf_counter() - wall0
     if progress is not None:
