@@ -30,6 +30,8 @@ from pathlib import Path  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from _timing import best_run_info  # noqa: E402  (benchmarks/, next to this script)
+
 #: (label, protocol file, variant)
 CASES = (
     ("asmc_arm26_reachable", "asmc_arm26_tracking", "reachable"),
@@ -72,15 +74,9 @@ def controller_cost(proto) -> float:
 
 def measure(name: str, variant: str | None, repeats: int) -> dict[str, float]:
     from fes_bench.config import load_protocol
-    from fes_bench.runner import run_protocol
 
     proto = load_protocol(ROOT / "protocols" / f"{name}.yaml", variant=variant)
-    run_protocol(proto)  # warm: compile / load kernels
-    best = None
-    for _ in range(repeats):
-        info = run_protocol(proto).info
-        if best is None or info["simulation_wall_time_s"] < best["simulation_wall_time_s"]:
-            best = info
+    best = best_run_info(proto, repeats)
     steps = best["physics_steps"]
     per_step = best["simulation_wall_time_s"] / steps * 1e6
     ctrl = controller_cost(proto)

@@ -29,6 +29,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from _timing import best_run_info  # noqa: E402  (benchmarks/, next to this script)
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
@@ -46,8 +48,6 @@ BAR_RTF = 50.0
 
 def closed_loop(repeats: int) -> dict[str, dict[str, float]]:
     from fes_bench.config import load_protocol
-    from fes_bench.runner import run_protocol
-
     from fes_bench.controllers.predictor import _PredictorBase
 
     out = {}
@@ -56,10 +56,8 @@ def closed_loop(repeats: int) -> dict[str, dict[str, float]]:
         proto = load_protocol(ROOT / "protocols" / f"{name}.yaml", [f"simulation.duration={DURATION}", *sets], variant)
         if label == PYTHON_LOOP:  # the runner's Python loop: compute() every period (the ratio to the compiled loop)
             _PredictorBase.compiled_step = lambda self: None  # type: ignore[method-assign]
-        run_protocol(proto)  # warm: compile / load kernels
-        walls = [run_protocol(proto).info["simulation_wall_time_s"] for _ in range(repeats)]
+        wall = best_run_info(proto, repeats)["simulation_wall_time_s"]
         _PredictorBase.compiled_step = compiled_step  # type: ignore[method-assign]
-        wall = min(walls)
         out[label] = {"wall_s": wall, "rtf": DURATION / wall, "us_per_step": wall / DURATION * 1e3}
     return out
 

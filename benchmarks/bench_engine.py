@@ -31,6 +31,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from _timing import best_run_info  # noqa: E402  (benchmarks/, next to this script)
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 _OPENSIM_SNIPPET = r"""
@@ -53,17 +55,11 @@ print(json.dumps(out))
 
 def single_runs(repeats: int) -> dict[str, dict[str, float]]:
     from fes_bench.config import load_protocol
-    from fes_bench.runner import run_protocol
 
     out = {}
     for path in sorted((ROOT / "protocols" / "validation").glob("*.yaml")):
         proto = load_protocol(path)
-        run_protocol(proto)  # warm: compile / load kernels
-        best = None
-        for _ in range(repeats):
-            info = run_protocol(proto).info
-            if best is None or info["simulation_wall_time_s"] < best["simulation_wall_time_s"]:
-                best = info
+        best = best_run_info(proto, repeats)
         out[path.stem] = {"simulated_s": best["simulated_time_s"], "wall_s": best["simulation_wall_time_s"],
                           "setup_s": best["setup_time_s"], "rtf": best["real_time_factor"],
                           "timestep_s": proto.simulation.timestep}
