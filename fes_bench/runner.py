@@ -164,10 +164,10 @@ def _combine_advance(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_
     return status, steps, index, applied_cmd
 
 
-def _compiled_periods(step: Any, engine: Engine, times: list[float], nsteps: int, every: int, chunk: int,
-                      before: tuple, middle: tuple, after: tuple, applied_cmd: np.ndarray,
+def _compiled_periods(loop: Callable, step: Any, engine: Engine, times: list[float], nsteps: int, every: int,
+                      chunk: int, before: tuple, middle: tuple, after: tuple, applied_cmd: np.ndarray,
                       report: Callable[[int, int], None]) -> None:
-    """Periods ``every, 2 every, ...`` of a run in the controller kernel's compiled loop.
+    """Periods ``every, 2 every, ...`` of a run in the controller kernel's compiled ``loop``.
 
     ``chunk`` physics steps per call; after each call the engine clock and the controller's
     sample time are brought up to date and ``report(k_last, rows_done)`` is told how far the
@@ -175,9 +175,6 @@ def _compiled_periods(step: Any, engine: Engine, times: list[float], nsteps: int
     t, *after)`` (``fes_bench.compiled_loops``). A divergence raises ``SimulationDiverged`` as
     the Python loop does.
     """
-    from .compiled_loops import compiled_loop
-
-    loop = compiled_loop(step.kernel)
     k_next = every
     while k_next < nsteps:
         k_end = min(nsteps, k_next + chunk)
@@ -192,12 +189,6 @@ def _compiled_periods(step: Any, engine: Engine, times: list[float], nsteps: int
         step.finish(times[k_last])
         k_next = k_last + every
         report(k_last, min(nsteps + 1, k_next + (1 if k_next >= nsteps else 0)))
-
-
-def _has_compiled_loop(kernel: Callable) -> bool:
-    from .compiled_loops import compiled_loop
-
-    return compiled_loop(kernel) is not None
 
 
 class _TrueAngles:
@@ -360,6 +351,8 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
         _combine_advance(mode, np.zeros(ncmd), pos, neg, passive, zeros_m, requested, applied, cmd_log, fes_log,
                          0, 0, 0, *kargs[:5], h, engine.time, out, kargs[5], np.zeros(len(joints)), meas_log)
     times = t.tolist()
+    from .compiled_loops import compiled_loop  # here: it imports this module
+
     # Periods after the first may run as one compiled loop when nothing in Python takes part
     # (the controller offers a compiled step; ideal sensor; no voluntary, open-loop or torque
     # drive; an output-feedback controller).
@@ -403,11 +396,11 @@ def run_protocol(protocol: Protocol, progress: Callable[[float], None] | None = 
             _record_internals(controller, k, stop)
             report(k, stop, (k // every) % report_every == 0)
             step = controller.compiled_step() if k == 0 and compilable else None
-            if (step is not None and step.internal_index.shape[0] == int_state["log"].shape[1]
-                    and _has_compiled_loop(step.kernel)):
+            loop = compiled_loop(step.kernel) if step is not None else None
+            if loop is not None and step.internal_index.shape[0] == int_state["log"].shape[1]:
                 # every later period in one compiled loop (chunks when someone watches)
                 _compiled_periods(
-                    step, engine, times, nsteps, every,
+                    loop, step, engine, times, nsteps, every,
                     nsteps if progress is None and observer is None else every * report_every,
                     (step.state, step.ints, step.blob, step.metrics, step.command_index, step.internal_index,
                      int_state["log"], r),
