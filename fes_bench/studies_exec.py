@@ -212,15 +212,11 @@ _READY = "ready"
 def _worker_main(conn: Any) -> None:
     """A worker: receive task groups, send back their rows, until told to stop."""
     import signal
-    import warnings
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides what an interrupt stops
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    warnings.filterwarnings("ignore", message=".*DISPLAY environment variable.*")
-    warnings.filterwarnings("ignore", category=UserWarning, module="glfw")
-    import fes_bench.runner  # import the simulation stack before the first task
-
-    fes_bench.runner.warm_up()  # and load its compiled kernels, while the parent prepares the study
+    # The simulation stack and its compiled kernels before the first task (already there in a
+    # worker forked from the preloaded fork server; a spawned worker loads them now).
+    import fes_bench.studies_preload  # noqa: F401
 
     try:
         conn.send(_READY)

@@ -1,4 +1,5 @@
-"""Preloaded by the study pool's fork server (``multiprocessing`` ``forkserver``).
+"""The study workers' set-up: preloaded by the pool's fork server (``multiprocessing``
+``forkserver``), imported by a spawned worker itself.
 
 The fork server imports the simulation stack and loads its compiled kernels once; every study
 worker forked from it starts with both, instead of each spawned worker importing them again
