@@ -50,6 +50,8 @@ from numpy.typing import ArrayLike
 
 from muscles._jit import kernel
 
+from .linalg import solve_in_place
+
 STATUS_OPTIMAL = 0
 STATUS_STEP_TOLERANCE = 1
 STATUS_MAX_ITERATIONS = 2
@@ -69,39 +71,18 @@ _MAX_PHASE1_PIVOTS = 200
 
 
 # --------------------------------------------------------------------------- kernels
-# Small dense algebra as plain loops: numba's BLAS/LAPACK wrappers cost a microsecond or
-# more per call on these 2 x 2 to 6 x 6 systems, more than the arithmetic.
+# Small dense algebra as plain loops (``linalg``): numba's BLAS/LAPACK wrappers cost a
+# microsecond or more per call on these 2 x 2 to 6 x 6 systems, more than the arithmetic.
 @kernel
 def solve_small(mat: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """x with ``mat x = rhs`` (Gaussian elimination, partial pivoting); NaN if singular."""
+    """x with ``mat x = rhs`` (``linalg.solve_in_place`` on copies); NaN if singular."""
     k = rhs.shape[0]
     m = mat.copy()
-    x = rhs.copy()
-    for c in range(k):
-        p = c
-        best = abs(m[c, c])
-        for r in range(c + 1, k):
-            if abs(m[r, c]) > best:
-                best = abs(m[r, c])
-                p = r
-        if best == 0.0:
-            x[:] = np.nan
-            return x
-        if p != c:
-            for j in range(k):
-                m[c, j], m[p, j] = m[p, j], m[c, j]
-            x[c], x[p] = x[p], x[c]
-        for r in range(c + 1, k):
-            f = m[r, c] / m[c, c]
-            for j in range(c, k):
-                m[r, j] -= f * m[c, j]
-            x[r] -= f * x[c]
-    for c in range(k - 1, -1, -1):
-        acc = x[c]
-        for j in range(c + 1, k):
-            acc -= m[c, j] * x[j]
-        x[c] = acc / m[c, c]
-    return x
+    x = np.empty((k, 1))
+    x[:, 0] = rhs
+    if not solve_in_place(m, x):
+        x[:, 0] = np.nan
+    return x[:, 0]
 
 
 @kernel

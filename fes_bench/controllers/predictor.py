@@ -78,6 +78,7 @@ from .base import (
     ReferenceSample,
     register_controller,
 )
+from .linalg import solve_in_place
 from .lti import companion, discretize_hold, monic_polynomial
 
 # --------------------------------------------------------------------------------------
@@ -771,48 +772,6 @@ def _internals(design: PredictorDesign, z: np.ndarray) -> PredictorInternals:
 
 
 @numba.njit(cache=True, nogil=True)
-def _solve_inplace(a: np.ndarray, b: np.ndarray) -> bool:
-    """Solve ``a x = b`` (``b`` with one column per right-hand side) by Gaussian elimination
-    with partial pivoting, overwriting ``b`` with ``x`` (and ``a``); False if singular."""
-    d = a.shape[0]
-    r = b.shape[1]
-    for col in range(d):
-        piv = col
-        best = abs(a[col, col])
-        for row in range(col + 1, d):
-            if abs(a[row, col]) > best:
-                best = abs(a[row, col])
-                piv = row
-        if best == 0.0 or not best < np.inf:
-            return False
-        if piv != col:
-            for c in range(d):
-                tmp = a[col, c]
-                a[col, c] = a[piv, c]
-                a[piv, c] = tmp
-            for c in range(r):
-                tmp = b[col, c]
-                b[col, c] = b[piv, c]
-                b[piv, c] = tmp
-        inv = 1.0 / a[col, col]
-        for row in range(col + 1, d):
-            f = a[row, col] * inv
-            if f != 0.0:
-                for c in range(col + 1, d):
-                    a[row, c] -= f * a[col, c]
-                for c in range(r):
-                    b[row, c] -= f * b[col, c]
-    for col in range(d - 1, -1, -1):
-        inv = 1.0 / a[col, col]
-        for c in range(r):
-            s = b[col, c]
-            for k in range(col + 1, d):
-                s -= a[col, k] * b[k, c]
-            b[col, c] = s * inv
-    return True
-
-
-@numba.njit(cache=True, nogil=True)
 def _regressor(
     phi: np.ndarray, a_p: np.ndarray, wy: np.ndarray, y: float, wu: np.ndarray, n: int, m: int
 ) -> float:
@@ -1026,7 +985,7 @@ def _predictor_kernel(
                     rhs[r, 1] = 0.0
                 rhs[n, 0] += h * (thphi + lam0 * yb)
                 rhs[n, 1] = 1.0
-                _solve_inplace(emat, rhs)
+                solve_in_place(emat, rhs)
                 pa = 0.0
                 pc = 0.0
                 px = 0.0
@@ -1096,7 +1055,7 @@ def _predictor_kernel(
                         for r in range(l):
                             wrhs[r, 0] = vt[base + r]
                         wrhs[0, 0] += h * v
-                        _solve_inplace(wmat[:l, :l], wrhs[:l, :])
+                        solve_in_place(wmat[:l, :l], wrhs[:l, :])
                         for r in range(l):
                             vt[base + r] = wrhs[r, 0]
         for i in range(p):
@@ -1145,7 +1104,7 @@ def _predictor_kernel(
                         c_ij = (th[i * q + lead + j * n - i * n + 1 + c] - p_ij * th[i * q + lead + 1 + c] / p_ii) / p_ii
                         zeta += c_ij * vt[base + c]
             v_hat[i, 0] = tau_c[i] - zeta
-        if not _solve_inplace(fcopy, v_hat):
+        if not solve_in_place(fcopy, v_hat):
             # Singular F(t): fall back to the diagonal (decoupling off for this sample).
             for i in range(p):
                 v_hat[i, 0] = tau_c[i]
