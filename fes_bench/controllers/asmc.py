@@ -41,6 +41,13 @@ two-link model (``two_link``, eq. 2.1). ``S = diag(sat(s_i / Phi_i))`` replaces
   below the smallest singular value of the nominal g_n (1.8 (rad/s^2)/(N m) for Table
   2.1); the text's claim that K_hat handles a singular g_n is not used.
 
+An addition, off by default (``disturbance_bandwidth: 0``, the text's law): an
+equivalent-control estimate ``d_hat`` of the disturbance (``disturbance_update``), added to
+eq. 2.17's drift, ``u = -(g_n + S K_hat D_u)^{-1} (f_n + d_hat - r'' + C de + S k_hat)``. Inside
+a boundary layer the switching term is a gain ``(k_hat + K_hat |u|) / Phi`` on s; holding a thin
+layer (Fig. 2.7's 0.1 deg) against the nominal-arm mismatch needs more gain than the muscle
+chain follows, while the mismatch itself varies slowly. ``d_hat`` takes over its slow part.
+
 Controllers (registered on import):
 
 * ``"asmc_torque"``: the joint moments (N m) of eq. 2.17 for a torque-driven arm; command
@@ -95,6 +102,9 @@ DEG = math.pi / 180.0
 #: lengths (the text's full state), or the nominal fiber lengths that carry the measured
 #: tendon forces (``backstepping.fiber_length_from_force``; the same on a Thelen plant).
 FIBER_STATES = ("measured", "tendon_force")
+#: Default bound of the equivalent-control estimate |d_hat| (rad/s^2): half the gravitational
+#: acceleration of Table 2.1's nominal forearm about the elbow (m1 g l_AB / (I1 + m1 l_AB^2) = 41).
+DEFAULT_DISTURBANCE_MAX = 20.0
 
 
 # --------------------------------------------------------------------------- the law
@@ -111,6 +121,9 @@ class AsmcGains:
         k_min, k_max: projection box of k_hat (rad/s^2), (n,).
         big_k_min, big_k_max: projection box of K_hat ((rad/s^2)/(N m)), (n, n).
         dead_zone: adapt only outside the boundary layer.
+        disturbance_bandwidth: omega_d (1/s), bandwidth of the equivalent-control estimate
+            d_hat (``disturbance_update``); 0, the default, is the text's law.
+        disturbance_max: bound of |d_hat| (rad/s^2), (n,).
     """
 
     c: np.ndarray
@@ -122,14 +135,17 @@ class AsmcGains:
     big_k_min: np.ndarray
     big_k_max: np.ndarray
     dead_zone: bool = True
-    #: (n, 6) columns c, Phi, p_alpha, p_beta, k_min, k_max for the compiled law.
+    disturbance_bandwidth: np.ndarray | None = None
+    disturbance_max: np.ndarray | None = None
+    #: (n, 8) columns c, Phi, p_alpha, p_beta, k_min, k_max, omega_d, d_max for the compiled law.
     packed: np.ndarray = field(init=False, repr=False)
 
     @classmethod
     def create(
         cls, n: int, c: ArrayLike, p_alpha: ArrayLike, p_beta: ArrayLike, error_boundary: ArrayLike,
         k_max: ArrayLike = 50.0, big_k_max: ArrayLike = 0.5, k_min: ArrayLike = 0.0, big_k_min: ArrayLike = 0.0,
-        dead_zone: bool = True,
+        dead_zone: bool = True, disturbance_bandwidth: ArrayLike = 0.0,
+        disturbance_max: ArrayLike = DEFAULT_DISTURBANCE_MAX,
     ) -> "AsmcGains":
         def vec(value: ArrayLike, name: str, positive: bool) -> np.ndarray:
             arr = np.asarray(value, dtype=float)
@@ -149,6 +165,7 @@ class AsmcGains:
             vec(c, "c", True), vec(p_alpha, "p_alpha", False), vec(p_beta, "p_beta", False),
             vec(error_boundary, "error_boundary", True), vec(k_min, "k_min", False), vec(k_max, "k_max", False),
             mat(big_k_min, "big_k_min"), mat(big_k_max, "big_k_max"), bool(dead_zone),
+            vec(disturbance_bandwidth, "disturbance_bandwidth", False), vec(disturbance_max, "disturbance_max", False),
         )
         if np.any(gains.k_min > gains.k_max) or np.any(gains.big_k_min > gains.big_k_max):
             raise ValueError("ASMC: projection bounds need k_min <= k_max and big_k_min <= big_k_max")
@@ -159,9 +176,15 @@ class AsmcGains:
         return self.c.size
 
     def __post_init__(self) -> None:
-        packed = np.column_stack(
-            [self.c, self.c * self.error_boundary, self.p_alpha, self.p_beta, self.k_min, self.k_max]
-        )
+        n = self.c.size
+        if self.disturbance_bandwidth is None:
+            object.__setattr__(self, "disturbance_bandwidth", np.zeros(n))
+        if self.disturbance_max is None:
+            object.__setattr__(self, "disturbance_max", np.full(n, DEFAULT_DISTURBANCE_MAX))
+        packed = np.column_stack([
+            self.c, self.c * self.error_boundary, self.p_alpha, self.p_beta, self.k_min, self.k_max,
+            self.disturbance_bandwidth, self.disturbance_max,
+        ])
         object.__setattr__(self, "packed", np.ascontiguousarray(packed))
 
     @property
@@ -170,24 +193,29 @@ class AsmcGains:
         return self.packed[:, 1]
 
     def project(self, state: "AsmcState") -> "AsmcState":
-        """The state with its gains clipped into the projection box."""
+        """The state with its gains (and d_hat) clipped into the projection box."""
         return AsmcState(
             np.clip(state.k_hat, self.k_min, self.k_max), np.clip(state.big_k_hat, self.big_k_min, self.big_k_max),
-            state.u_prev.copy(),
+            state.u_prev.copy(), np.clip(state.d_hat, -self.disturbance_max, self.disturbance_max),
         )
 
 
 @dataclass(frozen=True, eq=False)
 class AsmcState:
-    """Adaptive gains and the previous command (for sgn(u) in eq. 2.17)."""
+    """Adaptive gains, the previous command (for sgn(u) in eq. 2.17) and the disturbance estimate."""
 
     k_hat: np.ndarray  # (n,) rad/s^2
     big_k_hat: np.ndarray  # (n, n) (rad/s^2)/(N m)
     u_prev: np.ndarray  # (n,) N m
+    d_hat: np.ndarray | None = None  # (n,) rad/s^2; None: zeros
+
+    def __post_init__(self) -> None:
+        if self.d_hat is None:
+            object.__setattr__(self, "d_hat", np.zeros(np.shape(self.k_hat)))
 
     @classmethod
     def zeros(cls, n: int) -> "AsmcState":
-        return cls(np.zeros(n), np.zeros((n, n)), np.zeros(n))
+        return cls(np.zeros(n), np.zeros((n, n)), np.zeros(n), np.zeros(n))
 
 
 def sliding_variable(e: np.ndarray, edot: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -298,20 +326,56 @@ def adapt_kernel(
 
 
 @kernel
+def disturbance_update(
+    f: np.ndarray, g: np.ndarray, edot: np.ndarray, rddot: np.ndarray, c: np.ndarray, u: np.ndarray,
+    d_hat: np.ndarray, bandwidth: np.ndarray, d_max: np.ndarray, dt: float,
+) -> np.ndarray:
+    """One Euler step of the equivalent-control estimate ``dd_hat/dt = omega_d w`` (rad/s^2), clipped to +-d_max.
+
+    Not in the text. With ``d_hat`` in eq. 2.17 (``f_n - r'' + d_hat + C de + ...``) the nominal
+    closed loop is ``ds/dt = d - d_hat - w``, ``w = r'' - d_hat - C de - f_n - g_n u`` the whole
+    switching term ``S (k_hat + K_hat |u|)`` the command applied (exactly, also after a
+    ``fallback``). Integrating w makes ``d_hat`` the first-order low-pass filter (bandwidth
+    omega_d) of ``d_hat + w``, Utkin's equivalent control: the average of the switching term
+    is the disturbance it rejects (Utkin 1992, ch. 2; Slotine and Li 1991, sec. 7.2). In the
+    layer ``d_hat`` converges to a slowly varying d, so the switching term only needs to reject
+    ``d - d_hat``: a thin layer is held with a switching gain the muscle chain can follow.
+    """
+    n = f.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        if bandwidth[i] == 0.0:
+            out[i] = d_hat[i]
+            continue
+        acc = f[i]
+        for j in range(n):
+            acc += g[i, j] * u[j]
+        w = rddot[i] - d_hat[i] - c[i] * edot[i] - acc
+        out[i] = min(max(d_hat[i] + dt * bandwidth[i] * w, -d_max[i]), d_max[i])
+    return out
+
+
+@kernel
 def _asmc_update(
     f: np.ndarray, g: np.ndarray, e: np.ndarray, edot: np.ndarray, rddot: np.ndarray, packed: np.ndarray,
     big_k_min: np.ndarray, big_k_max: np.ndarray, k_hat: np.ndarray, big_k_hat: np.ndarray, u_prev: np.ndarray,
-    dead_zone: bool, dt: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    """``asmc_kernel`` then ``adapt_kernel`` in one compiled call (columns of ``AsmcGains.packed``)."""
+    d_hat: np.ndarray, dead_zone: bool, dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """``asmc_kernel`` (with ``r'' - d_hat``), ``adapt_kernel`` and ``disturbance_update`` in one
+    compiled call (columns of ``AsmcGains.packed``)."""
     c = packed[:, 0].copy()
     phi = packed[:, 1].copy()
-    u, s, fallback = asmc_kernel(f, g, e, edot, rddot, c, phi, k_hat, big_k_hat, u_prev)
+    n = f.shape[0]
+    rdd = np.empty(n)
+    for i in range(n):
+        rdd[i] = rddot[i] - d_hat[i]
+    u, s, fallback = asmc_kernel(f, g, e, edot, rdd, c, phi, k_hat, big_k_hat, u_prev)
     k_new, big_new = adapt_kernel(
         s, u, phi, packed[:, 2].copy(), packed[:, 3].copy(), k_hat, big_k_hat, packed[:, 4].copy(),
         packed[:, 5].copy(), big_k_min, big_k_max, dead_zone, dt,
     )
-    return u, s, k_new, big_new, fallback
+    d_new = disturbance_update(f, g, edot, rddot, c, u, d_hat, packed[:, 6].copy(), packed[:, 7].copy(), dt)
+    return u, s, k_new, big_new, d_new, fallback
 
 
 @dataclass(frozen=True, eq=False)
@@ -328,12 +392,12 @@ def asmc_step(
     gains: AsmcGains, state: AsmcState, f: np.ndarray, g: np.ndarray, e: np.ndarray, edot: np.ndarray,
     rddot: np.ndarray, dt: float,
 ) -> AsmcOutput:
-    """Eq. 2.17 with the current gains, then eq. 2.11 over the sample ``dt`` (s)."""
-    u, s, k_new, big_new, fallback = _asmc_update(
+    """Eq. 2.17 with the current gains, then eq. 2.11 (and ``disturbance_update``) over the sample ``dt`` (s)."""
+    u, s, k_new, big_new, d_new, fallback = _asmc_update(
         f, g, e, edot, rddot, gains.packed, gains.big_k_min, gains.big_k_max, state.k_hat, state.big_k_hat,
-        state.u_prev, gains.dead_zone, dt,
+        state.u_prev, state.d_hat, gains.dead_zone, dt,
     )
-    return AsmcOutput(u, s, AsmcState(k_new, big_new, u), bool(fallback))
+    return AsmcOutput(u, s, AsmcState(k_new, big_new, u, d_new), bool(fallback))
 
 
 # --------------------------------------------------------------------------- the chain
@@ -342,19 +406,19 @@ def chain_kernel(
     arm: np.ndarray, q: np.ndarray, qd: np.ndarray, free: np.ndarray, r: np.ndarray, rd: np.ndarray,
     rdd: np.ndarray,
     gains: np.ndarray, big_k_min: np.ndarray, big_k_max: np.ndarray, dead_zone: bool,
-    k_hat: np.ndarray, big_k_hat: np.ndarray, u_prev: np.ndarray,
+    k_hat: np.ndarray, big_k_hat: np.ndarray, u_prev: np.ndarray, d_hat: np.ndarray,
     arms: np.ndarray, lmt: np.ndarray, lf: np.ndarray, act: np.ndarray, params: np.ndarray,
     f_min: np.ndarray, f_max: np.ndarray, isometric: bool, w1: np.ndarray, w2: np.ndarray,
     force_tolerance: float, max_iterations: int, direction: int,
     f_prev: np.ndarray, bs_gains: np.ndarray, cross: float, a_d_prev: np.ndarray, started: bool,
     anti_windup: bool, dt: float, bs_out: np.ndarray, flags: np.ndarray, record: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool, int, np.ndarray, int]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool, int, np.ndarray, int]:
     """One sample of the chapter-2 chain, compiled end to end.
 
     The composition ``two_link.reduced_drift_and_gain`` -> ``asmc_step`` -> isometric bounds ->
     ``ForceDistribution.solve`` -> ``BacksteppingLaw.step`` (with the anti-windup rule of
     ``AsmcController``), in one call so that a 1 kHz controller pays one dispatch.
-    Returns ``(u, s, k_new, big_k_new, u_prev_new, fallback, grg_status, forces,
+    Returns ``(u, s, k_new, big_k_new, d_new, u_prev_new, fallback, grg_status, forces,
     grg_iterations)``; ``bs_out``/``flags`` receive the backstepping outputs and ``record``
     the recorded internals in ``AsmcController.internal_names`` order. ``q``, ``qd``
     and ``arms`` (M, 2) cover both model joints (a locked one at its angle, speed 0);
@@ -368,8 +432,8 @@ def chain_kernel(
     for j in range(nj):
         e[j] = q[free[j]] - r[j]
         edot[j] = qd[free[j]] - rd[j]
-    u, s, k_new, big_new, fallback = _asmc_update(
-        f, g, e, edot, rdd, gains, big_k_min, big_k_max, k_hat, big_k_hat, u_prev, dead_zone, dt
+    u, s, k_new, big_new, d_new, fallback = _asmc_update(
+        f, g, e, edot, rdd, gains, big_k_min, big_k_max, k_hat, big_k_hat, u_prev, d_hat, dead_zone, dt
     )
     a = np.empty((nj, n_m))
     lmt_dot = np.empty(n_m)
@@ -396,6 +460,7 @@ def chain_kernel(
     if status == STATUS_INFEASIBLE and anti_windup:
         k_new = k_hat.copy()
         big_new = big_k_hat.copy()
+        d_new = d_hat.copy()
         u_next = achieved
     coupling = np.zeros(n_m)
     if cross != 0.0:
@@ -419,7 +484,7 @@ def chain_kernel(
         bs_gains[:, 0].copy(), bs_gains[:, 1].copy(), bs_gains[:, 2].copy(), bs_gains[:, 3].copy(),
         cross, bs_out, flags,
     )
-    # s, tau, k_hat, K_hat (row-major), fallback, GRG iterations and status, F_d, a_d, l_d
+    # s, tau, k_hat, K_hat (row-major), d_hat, fallback, GRG iterations and status, F_d, a_d, l_d
     o = 0
     for j in range(nj):
         record[o + j] = s[j]
@@ -427,7 +492,8 @@ def chain_kernel(
         record[o + 2 * nj + j] = k_new[j]
         for k in range(nj):
             record[o + 3 * nj + j * nj + k] = big_new[j, k]
-    o = 3 * nj + nj * nj
+        record[o + 3 * nj + nj * nj + j] = d_new[j]
+    o = 4 * nj + nj * nj
     record[o] = 1.0 if fallback else 0.0
     record[o + 1] = iterations
     record[o + 2] = status
@@ -436,7 +502,7 @@ def chain_kernel(
         record[o + i] = forces[i]
         record[o + n_m + i] = bs_out[i, 1]
         record[o + 2 * n_m + i] = bs_out[i, 2]
-    return u, s, k_new, big_new, u_next, fallback, status, forces, iterations
+    return u, s, k_new, big_new, d_new, u_next, fallback, status, forces, iterations
 
 
 # --------------------------------------------------------------------------- wrappers
@@ -460,7 +526,8 @@ class _TwoLinkAsmc(Controller):
     observes: ClassVar[str] = OBSERVES_FULL_STATE
     _ASMC_KEYS: ClassVar[tuple[str, ...]] = (
         "shoulder_joint", "elbow_joint", "arm", "c", "p_alpha", "p_beta", "error_boundary",
-        "k_max", "big_k_max", "k_initial", "big_k_initial", "dead_zone",
+        "k_max", "big_k_max", "k_initial", "big_k_initial", "dead_zone", "disturbance_bandwidth",
+        "disturbance_max",
     )
     #: Defaults of the gains, per joint in model order (shoulder, elbow).
     _DEFAULTS: ClassVar[Mapping[str, Any]] = {"c": (7.0, 7.0), "p_alpha": 100.0, "p_beta": 100.0}
@@ -517,6 +584,8 @@ class _TwoLinkAsmc(Controller):
             k_max=self._per_joint(p, "k_max", self._default_k_max(p)),
             big_k_max=p.get("big_k_max", 0.5),
             dead_zone=bool(p.get("dead_zone", True)),
+            disturbance_bandwidth=self._per_joint(p, "disturbance_bandwidth", 0.0),
+            disturbance_max=self._per_joint(p, "disturbance_max", DEFAULT_DISTURBANCE_MAX),
         )
         self._k_initial = self._per_joint(p, "k_initial", 0.0)
         big_k_initial = np.asarray(p.get("big_k_initial", 0.0), dtype=float)
@@ -592,7 +661,8 @@ class _TwoLinkAsmc(Controller):
     # ------------------------------------------------------------- the ASMC layer
     def reset(self, obs: Observation, ref: ReferenceSample) -> None:
         self.asmc_state = self.gains.project(
-            AsmcState(self._k_initial.copy(), self._big_k_initial.copy(), np.zeros(len(self.model_joints)))
+            AsmcState(self._k_initial.copy(), self._big_k_initial.copy(), np.zeros(len(self.model_joints)),
+                      np.zeros(len(self.model_joints)))
         )
         self._last = None
 
@@ -619,18 +689,20 @@ class _TwoLinkAsmc(Controller):
 
     def internal_names(self) -> tuple[str, ...]:
         """``s.<joint>``, ``tau.<joint>`` (N m), ``k_hat.<joint>``, ``big_k_hat.<joint>.<joint>``,
-        ``fallback`` (1 when eq. 2.10 had no consistent solution), model order."""
+        ``d_hat.<joint>`` (rad/s^2), ``fallback`` (1 when eq. 2.10 had no consistent solution),
+        model order."""
         j = self.model_joints
         return (
             *(f"s.{a}" for a in j), *(f"tau.{a}" for a in j), *(f"k_hat.{a}" for a in j),
-            *(f"big_k_hat.{a}.{b}" for a in j for b in j), "fallback",
+            *(f"big_k_hat.{a}.{b}" for a in j for b in j), *(f"d_hat.{a}" for a in j), "fallback",
         )
 
     def internal_values(self) -> np.ndarray:
         if self._last is None:
             return np.full(len(self.internal_names()), np.nan)
         st = self.asmc_state
-        return np.concatenate((self._last.s, self._last.u, st.k_hat, st.big_k_hat.ravel(), (float(self._last.fallback),)))
+        return np.concatenate((self._last.s, self._last.u, st.k_hat, st.big_k_hat.ravel(), st.d_hat,
+                               (float(self._last.fallback),)))
 
     def internals(self) -> Mapping[str, float]:
         return dict(zip(self.internal_names(), self.internal_values().tolist()))
@@ -641,7 +713,8 @@ class AsmcTorqueController(_TwoLinkAsmc):
     """ASMC of eq. 2.17 commanding joint moments (N m) of a torque-driven two-link arm.
 
     Params: ``c`` (1/s), ``p_alpha``, ``p_beta``, ``error_boundary`` (rad), ``k_max``,
-    ``k_initial`` (per joint: scalar, list in ``context.joints`` order or {joint: value});
+    ``k_initial``, ``disturbance_bandwidth`` (1/s, default 0: off), ``disturbance_max``
+    (rad/s^2) (per joint: scalar, list in ``context.joints`` order or {joint: value});
     ``big_k_max``, ``big_k_initial`` (scalar or 2x2, model order shoulder/elbow);
     ``dead_zone``; ``arm`` (``"nominal"``, ``"physical"`` or a mapping of
     ``TwoLinkParameters`` fields, optional ``base``); ``shoulder_joint``, ``elbow_joint``.
@@ -827,15 +900,15 @@ class AsmcController(_TwoLinkAsmc):
             i = self._ref_index
             r, rd, rdd = ref.r[i], ref.rdot[i], ref.rddot[i]
         bs_out = np.empty((self._n_muscles, 6))
-        u, s, k_new, big_new, u_next, fallback, status, forces, iterations = chain_kernel(
+        u, s, k_new, big_new, d_new, u_next, fallback, status, forces, iterations = chain_kernel(
             self._arm_packed, q, qd, self._free_model, r, rd, rdd, *self._gain_args,
-            st.k_hat, st.big_k_hat, st.u_prev,
+            st.k_hat, st.big_k_hat, st.u_prev, st.d_hat,
             np.ascontiguousarray(arms, dtype=float), np.ascontiguousarray(lmt, dtype=float),
             lf, np.ascontiguousarray(obs.activation, dtype=float), *self._grg_args,
             self.f_prev, *self._bs_args, bs.a_d, bs.started, self._anti_windup, self.dt,
             bs_out, self._flags, self._record,
         )
-        self.asmc_state = AsmcState(k_new, big_new, u_next)
+        self.asmc_state = AsmcState(k_new, big_new, u_next, d_new)
         self._last = AsmcOutput(u, s, self.asmc_state, bool(fallback))
         self.bs_state = BacksteppingState(forces, bs_out[:, 1].copy(), True)
         self.f_prev = forces

@@ -27,6 +27,7 @@ from fes_bench.controllers.asmc import (
     adapt_kernel,
     asmc_kernel,
     asmc_step,
+    disturbance_update,
     saturation,
     sliding_variable,
 )
@@ -121,6 +122,72 @@ def test_projection_keeps_gains_in_bounds() -> None:
         assert np.all(state.k_hat >= 0.5) and np.all(state.k_hat <= [3.0, 5.0])
         assert np.all(state.big_k_hat >= 0.0) and np.all(state.big_k_hat <= gains.big_k_max)
     np.testing.assert_array_equal(state.k_hat, [3.0, 5.0])  # and they did reach the bounds
+
+
+def test_disturbance_estimate_integrates_the_whole_switching_term() -> None:
+    # w = r'' - d_hat - C de - f - g u is what eq. 2.17 applies beyond the nominal feedback:
+    # sat(s/Phi) (k_hat + K_hat |u|) when the sign pattern is consistent.
+    f, g = np.array([1.0, -2.0]), np.array([[2.0, 0.5], [0.5, 4.0]])
+    e, ed, rdd = np.array([0.001, -0.002]), np.array([0.002, 0.01]), np.array([0.5, 0.3])
+    c, phi, k = np.array([3.0, 11.0]), np.array([0.01, 0.05]), np.array([4.0, 6.0])
+    big = np.array([[0.2, 0.1], [0.05, 0.3]])
+    d_hat, omega, dt = np.array([0.7, -0.4]), np.array([5.0, 2.0]), 1e-3
+    u, s, fallback = asmc_kernel(f, g, e, ed, rdd - d_hat, c, phi, k, big, np.array([-1.0, -1.0]))
+    assert not fallback
+    sat = np.clip(s / phi, -1.0, 1.0)
+    assert 0.0 < np.abs(sat).min() and np.abs(sat).max() < 1.0  # inside the layer: a non-trivial S
+    w = sat * (k + big @ np.abs(u))
+    d_new = disturbance_update(f, g, ed, rdd, c, u, d_hat, omega, np.full(2, 20.0), dt)
+    np.testing.assert_allclose(d_new, d_hat + dt * omega * w, rtol=1e-12)
+    # bandwidth 0 leaves it alone; the bound clips it
+    np.testing.assert_array_equal(disturbance_update(f, g, ed, rdd, c, u, d_hat, np.zeros(2), np.full(2, 20.0), dt), d_hat)
+    np.testing.assert_allclose(disturbance_update(f, g, ed, rdd, c, u, d_hat, np.full(2, 1e6), np.full(2, 0.5), dt),
+                               np.sign(w) * 0.5)
+
+
+def _disturbed_plant_errors(bandwidth: float, d: np.ndarray, d_max: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
+    """Regulate ``q'' = f + g u + d`` (f, g the nominal model, constant d) to 0 from q = 0.1 rad
+    for 4 s at 1 kHz, zero-order hold, exact integration; k_max = 0.5 rad/s^2 < |d|.
+    Returns (max |e| over the last second, final d_hat)."""
+    f, g = np.zeros(2), np.array([[2.0, 0.3], [0.3, 4.0]])
+    gains = AsmcGains.create(2, c=4.0, p_alpha=2.0, p_beta=0.0, error_boundary=0.1 * DEG, k_max=0.5, big_k_max=0.0,
+                             disturbance_bandwidth=bandwidth, disturbance_max=d_max)
+    state, q, qd, dt, worst = AsmcState.zeros(2), np.full(2, 0.1), np.zeros(2), 1e-3, np.zeros(2)
+    for k in range(4000):
+        out = asmc_step(gains, state, f, g, q, qd, np.zeros(2), dt)
+        state = out.state
+        acc = f + g @ out.u + d
+        q, qd = q + qd * dt + 0.5 * acc * dt * dt, qd + acc * dt
+        if k >= 3000:
+            worst = np.maximum(worst, np.abs(q))
+    return worst, state.d_hat
+
+
+def test_disturbance_estimate_holds_a_thin_layer_against_a_constant_disturbance() -> None:
+    # The text's law cannot: its switching term is capped at k_max = 0.5 rad/s^2 against
+    # |d| = 1 and 1.5 rad/s^2, so s leaves the layer and the error keeps growing (measured
+    # 34 / 52 deg over the last of 4 s). With the estimate (bandwidth 10 1/s) d_hat converges
+    # to d and the error to well inside the 0.1 deg boundary (measured 0.002 / 0.006 deg over
+    # the last second). (The estimate moves at most omega_d k_max per second outside the layer:
+    # against 3 and 5 rad/s^2 the same loop is still oscillating after 4 s, 4 / 27 deg.)
+    d = np.array([1.0, -1.5])
+    literal, d_literal = _disturbed_plant_errors(0.0, d)
+    assert np.all(literal > 10.0 * DEG) and np.all(d_literal == 0.0)
+    held, d_hat = _disturbed_plant_errors(10.0, d)
+    assert np.all(held < 0.05 * DEG)
+    np.testing.assert_allclose(d_hat, d, rtol=1e-4)
+    # d_max bounds it: at 0.2 rad/s^2 the estimate stops there, the rest exceeds k_max again
+    # (measured 24 / 43 deg)
+    clipped, d_clipped = _disturbed_plant_errors(10.0, d, d_max=0.2)
+    np.testing.assert_array_equal(d_clipped, [0.2, -0.2])
+    assert np.all(clipped > 10.0 * DEG)
+
+
+def test_disturbance_parameters_are_checked() -> None:
+    with pytest.raises(ValueError, match="disturbance_bandwidth"):
+        AsmcGains.create(2, c=4.0, p_alpha=2.0, p_beta=0.0, error_boundary=DEG, disturbance_bandwidth=-1.0)
+    with pytest.raises(ValueError, match="disturbance_max"):
+        CONTROLLERS.get("asmc_torque")({"disturbance_max": [1.0, 2.0, 3.0]}, torque_context())
 
 
 # ----------------------------------------------------------------------------- bar 1
@@ -261,12 +328,14 @@ def test_internals_are_a_fixed_vector() -> None:
     obs, ref = plant.observation(0.0, np.zeros(6)), feasible_reference(0.0)
     controller.reset(obs, ref)
     names = controller.internal_names()
-    assert len(names) == 11 + 2 + 3 * 6 and np.all(np.isnan(controller.internal_values()))
+    # s, tau, k_hat (2 each), K_hat (4), d_hat (2), fallback; GRG iterations, status; F_d, a_d, l_d
+    assert len(names) == 13 + 2 + 3 * 6 and np.all(np.isnan(controller.internal_values()))
     controller.compute(obs, ref)
     assert controller.internal_names() == names
     values = dict(zip(names, controller.internal_values()))
     assert values["tau.r_elbow_flex"] == controller._last.u[1]
     assert values["force_d.BRA"] == controller.f_prev[ARM26_MUSCLES.index("BRA")]
+    assert values["d_hat.r_elbow_flex"] == 0.0  # the estimate is off by default
     assert controller.internals() == pytest.approx(values)
 
 
