@@ -39,6 +39,8 @@ controller:
     error_boundary: 0.0017453292519943296  # 0.1 deg
     # Phi / 15 ms = C eps / 0.015 s (rad/s^2)
     k_max: {r_shoulder_elev: 4.654211338651546, r_elbow_flex: 0.4654211338651546}
+    # equivalent-control estimate of the nominal-arm mismatch (not in the text; docs/asmc.md)
+    disturbance_bandwidth: 2.0  # 1/s
 metrics:
   settle_window: 2.0
   settling_band: 3.0

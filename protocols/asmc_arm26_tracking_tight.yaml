@@ -7,8 +7,12 @@ description: >-
   force-tracking time (the layer's loop gain k_hat / Phi must stay below what the muscle chain
   follows: with the default Phi / dt the elbow gain reaches 700 1/s and the excitations go
   bang-bang, 16.6 deg errors; tau_m = 10 ms still chatters, 12 deg; measured in docs/asmc.md).
-  Same plant, start, references and nominal model; full-state observation; variant `reachable`
-  (shoulder 4 + 6 sin(0.5 t) deg) as in asmc_arm26_tracking.
+  No k_max holds the 0.1 deg layer against the Table 2.1 nominal arm's mismatch over the whole
+  period (19.8 deg at 10.5 s on the reachable reference), so the ASMC adds an equivalent-control
+  estimate of that mismatch (disturbance_bandwidth 2 1/s, the low-pass filtered switching term;
+  0.5-6 1/s all hold bar 2's 1 deg). Same plant, start, references and nominal model;
+  full-state observation; variant `reachable` (shoulder 4 + 6 sin(0.5 t) deg) as in
+  asmc_arm26_tracking.
 model:
   muscle_model: thelen
   initial_posture:
@@ -38,6 +42,8 @@ controller:
     error_boundary: 0.0017453292519943296  # 0.1 deg
     # Phi / 15 ms = C eps / 0.015 s (rad/s^2)
     k_max: {r_shoulder_elev: 4.654211338651546, r_elbow_flex: 0.4654211338651546}
+    # equivalent-control estimate of the nominal-arm mismatch (not in the text; docs/asmc.md)
+    disturbance_bandwidth: 2.0  # 1/s
 metrics:
   settle_window: 2.0
   settling_band: 1.0

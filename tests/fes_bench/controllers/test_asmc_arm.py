@@ -212,25 +212,42 @@ def test_section_2_5_gains_on_arm26() -> None:
 
 
 def test_tight_gains_on_arm26() -> None:
-    # C = diag(4, 40), 0.1 deg boundary, k_max = Phi / 15 ms (docs/asmc.md). Bar 2's tight figure
-    # (max |e| <= 1.0 deg for t >= 2 s) is missed, so it is not asserted; what holds is asserted.
-    # After the reaching phase from the 70 deg start the layer holds the error inside the 0.1 deg
-    # boundary through the first elbow descent (measured at 3-8 s: 0.008 deg shoulder, 0.071 deg
-    # elbow; 1.40 deg at 2-3 s). Where the elbow later leaves the layer (measured: from 8.8 s, up
-    # to 19.8 deg at 10.5 s) k_hat sits at its projection bound: the model mismatch exceeds the
-    # largest gain the muscle loop tolerates in a 0.4 deg/s layer, a limit of the tuning, not a
-    # drift of the adaptation. (How long the layer holds depends on the reference: on the earlier
-    # 5 + 8 sin(0.5 t) shoulder it was lost from 3.5 s on, 5.5 deg at 5 s.)
-    result = run_protocol(protocol("asmc_arm26_tracking_tight", "reachable"))
+    """Bar 2's tight figure: C = diag(4, 40), 0.1 deg boundary, k_max = Phi / 15 ms, and the
+    equivalent-control estimate of the nominal-arm mismatch (``disturbance_bandwidth`` 2 1/s,
+    docs/asmc.md). Max |e| for t >= 2 s <= 1.0 deg (measured 0.006 deg shoulder, 0.033 deg
+    elbow: inside the 0.1 deg boundary), excitations inside [0, 1] with none at a bound after
+    2 s, no infeasible GRG solve."""
+    tight = protocol("asmc_arm26_tracking_tight", "reachable")
+    assert tight.controller.params["disturbance_bandwidth"] == 2.0
+    result = run_protocol(tight)
     t, err = errors_deg(result)
-    window = (t >= 3.0) & (t <= 8.0)
-    assert err[window].max(axis=0).tolist() <= [0.1, 0.1]  # deg, the error boundary eps
+    assert err[t >= 2.0].max(axis=0).tolist() <= [0.1, 0.1]  # deg: the boundary eps itself, 10x tighter than bar 2
     df = result.timeseries
-    k_hat = df["controller.asmc.k_hat.r_elbow_flex"].to_numpy()
-    k_max = protocol("asmc_arm26_tracking_tight").controller.params["k_max"]["r_elbow_flex"]
+    settled = t >= 2.0
+    for m in ARM26_MUSCLES:
+        requested = df[f"excitation_requested.{m}"].to_numpy()
+        assert 0.0 <= requested.min() and requested.max() <= 1.0, m
+        assert 0.0 < requested[settled].min() and requested[settled].max() < 1.0, m
+        assert not df[f"excitation_clipped.{m}"].any(), m
+    assert result.metrics["controller.asmc"]["grg_status_counts"]["infeasible"] == 0
+    d_hat = df["controller.asmc.d_hat.r_elbow_flex"].to_numpy()
+    assert 1.0 < np.abs(d_hat).max() < 20.0  # rad/s^2: it does carry the mismatch (measured 4.8), inside its bound
+
+    # The text's law (no estimate) holds the layer through the first elbow descent (measured at
+    # 3-8 s: 0.008 deg shoulder, 0.071 deg elbow) but loses the elbow when it descends again
+    # (measured from 8.8 s, up to 19.8 deg at 10.5 s) with k_hat at its projection bound: the
+    # nominal-arm mismatch (about 3.7 rad/s^2 at the elbow then) exceeds the switching term
+    # k_hat + K_hat |u| a 0.4 deg/s layer lets the muscle chain follow.
+    literal = run_protocol(protocol("asmc_arm26_tracking_tight", "reachable",
+                                    ["controller.params.disturbance_bandwidth=0"]))
+    t, err = errors_deg(literal)
+    assert err[(t >= 3.0) & (t <= 8.0)].max(axis=0).tolist() <= [0.1, 0.1]
+    k_hat = literal.timeseries["controller.asmc.k_hat.r_elbow_flex"].to_numpy()
+    k_max = tight.controller.params["k_max"]["r_elbow_flex"]
     off = (t >= 3.0) & (err[:, 1] > 1.0)
-    assert off.any()  # the elbow does leave the layer (bar 2 missed), so the check below is not vacuous
+    assert off.any()  # bar 2 missed without the estimate, so the check below is not vacuous
     assert np.all(k_hat[off] == pytest.approx(k_max, rel=1e-12))
+    assert np.all(literal.timeseries["controller.asmc.d_hat.r_elbow_flex"] == 0.0)
 
 
 def test_millard_plant_needs_force_feedback_in_the_backstepping() -> None:
@@ -272,10 +289,13 @@ def test_millard_plant_needs_force_feedback_in_the_backstepping() -> None:
 
 
 def test_millard_protocols() -> None:
-    # Bar 3 on the Millard plant. The tight controller unchanged loses the arm (measured max
-    # 68 / 248 deg on the reachable references); the force-feedback variant (section 2.5's
-    # gains, fiber state from the tendon force, k_l = 0.5 m/s) stays within 3 deg for t >= 2 s
-    # (measured 0.31 deg shoulder, 0.75 deg elbow). The controller's nominal muscles stay Thelen.
+    # Bar 3 on the Millard plant. The tight controller unchanged (the same block as
+    # asmc_arm26_tracking_tight's, checked here) loses the arm (measured max 18 / 76 deg on the
+    # reachable references, 96 / 382 deg without the disturbance estimate); the force-feedback
+    # variant (section 2.5's gains, fiber state from the tendon force, k_l = 0.5 m/s) stays
+    # within 3 deg for t >= 2 s (measured 0.32 deg shoulder, 0.77 deg elbow). The controller's
+    # nominal muscles stay Thelen.
+    assert protocol("asmc_arm26_millard").controller == protocol("asmc_arm26_tracking_tight").controller
     p = protocol("asmc_arm26_millard", "force_feedback")
     engine, _ = build_engine(p)
     controller = make_controller(p, engine)
