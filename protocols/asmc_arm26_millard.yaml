@@ -76,8 +76,9 @@ variants:
         backstepping: {fiber_length_gain: 0.5}
   # One controller for both plants (bar 3's "controller unchanged"): section 2.5's shoulder gain,
   # the elbow C = 4 of Fig. 2.7's gains, eps = 1 deg, the nominal fiber state taken from the
-  # measured tendon forces and a 0.5 m/s fiber-length gain (docs/asmc.md, "On the MuJoCo arm").
-  # The same block in asmc_arm26_tracking.yaml (Thelen) and asmc_arm26_millard.yaml (Millard).
+  # measured tendon forces, a 0.5 m/s fiber-length gain and the equivalent-control estimate of
+  # asmc_arm26_tracking_tight (docs/asmc.md, "On the MuJoCo arm"). The same block in
+  # asmc_arm26_tracking.yaml (Thelen) and asmc_arm26_millard.yaml (Millard).
   plant_agnostic:
     reference:
       r_shoulder_elev:
@@ -98,5 +99,6 @@ variants:
         error_boundary: 0.017453292519943295  # 1 deg
         fiber_state: tendon_force
         backstepping: {fiber_length_gain: 0.5}
+        disturbance_bandwidth: 2.0  # 1/s, the equivalent-control estimate (docs/asmc.md)
 outputs:
   folder: runs/asmc_arm26_millard

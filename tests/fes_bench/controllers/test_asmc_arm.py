@@ -309,10 +309,11 @@ def test_millard_protocols() -> None:
 
 def test_one_controller_for_both_plants() -> None:
     """Bar 3 as worded, "controller unchanged": the ``plant_agnostic`` controller (section 2.5's
-    shoulder gain, Fig. 2.7's elbow C = 4, eps = 1 deg, force feedback in the backstepping) is
-    one block, the same in the Thelen and the Millard protocol, and it meets bar 2's 1.5 deg on
-    Thelen and bar 3's 3 deg on Millard (measured 0.55 / 0.52 and 0.33 / 0.69 deg for t >= 2 s),
-    its excitations inside [0, 1] (nothing for the runner to clip)."""
+    shoulder gain, Fig. 2.7's elbow C = 4, eps = 1 deg, force feedback in the backstepping, the
+    disturbance estimate at 2 1/s) is one block, the same in the Thelen and the Millard
+    protocol, and it meets bar 2's 1.5 deg on Thelen and bar 3's 3 deg on Millard (measured
+    0.12 / 0.12 and 0.13 / 0.23 deg for t >= 2 s; 0.55 / 0.52 and 0.33 / 0.69 deg without the
+    estimate), its excitations inside [0, 1] (nothing for the runner to clip)."""
     thelen, millard = (protocol(n, "plant_agnostic") for n in ("asmc_arm26_tracking", "asmc_arm26_millard"))
     assert thelen.controller == millard.controller
     assert (thelen.model.muscle_model, millard.model.muscle_model) == ("thelen", "millard")
