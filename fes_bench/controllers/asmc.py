@@ -41,12 +41,20 @@ two-link model (``two_link``, eq. 2.1). ``S = diag(sat(s_i / Phi_i))`` replaces
   below the smallest singular value of the nominal g_n (1.8 (rad/s^2)/(N m) for Table
   2.1); the text's claim that K_hat handles a singular g_n is not used.
 
-An addition, off by default (``disturbance_bandwidth: 0``, the text's law): an
-equivalent-control estimate ``d_hat`` of the disturbance (``disturbance_update``), added to
-eq. 2.17's drift, ``u = -(g_n + S K_hat D_u)^{-1} (f_n + d_hat - r'' + C de + S k_hat)``. Inside
-a boundary layer the switching term is a gain ``(k_hat + K_hat |u|) / Phi`` on s; holding a thin
-layer (Fig. 2.7's 0.1 deg) against the nominal-arm mismatch needs more gain than the muscle
-chain follows, while the mismatch itself varies slowly. ``d_hat`` takes over its slow part.
+Two additions, off by default (``disturbance_bandwidth: 0``, ``reaching_rate: 0``: the text's
+law bit for bit), in
+``u = -(g_n + S K_hat D_u)^{-1} (f_n + d_hat - r'' + q s + C de + S k_hat)``:
+
+* an equivalent-control estimate ``d_hat`` of the disturbance (``disturbance_update``). Inside
+  a boundary layer the switching term is a gain ``(k_hat + K_hat |u|) / Phi`` on s; holding a
+  thin layer (Fig. 2.7's 0.1 deg) against the nominal-arm mismatch needs more gain than the
+  muscle chain follows, while the mismatch itself varies slowly. ``d_hat`` takes over its
+  slow part.
+* a proportional reaching term ``q s`` (Gao and Hung 1993, "constant plus proportional rate"
+  reaching, ``ds/dt = -q s - k sat(s/Phi)`` on the nominal model): outside the layer the text's
+  law reaches at the rate of the switching term alone, which a thin layer keeps small; ``q s``
+  reaches from a large error in ``~1/q`` while adding only q (<< ``k_hat/Phi``) to the gain in
+  the layer.
 
 Controllers (registered on import):
 
@@ -124,6 +132,8 @@ class AsmcGains:
         disturbance_bandwidth: omega_d (1/s), bandwidth of the equivalent-control estimate
             d_hat (``disturbance_update``); 0, the default, is the text's law.
         disturbance_max: bound of |d_hat| (rad/s^2), (n,).
+        reaching_rate: q (1/s), a proportional reaching term ``- q s`` (Gao and Hung 1993);
+            0, the default, is the text's law.
     """
 
     c: np.ndarray
@@ -137,7 +147,8 @@ class AsmcGains:
     dead_zone: bool = True
     disturbance_bandwidth: np.ndarray | None = None
     disturbance_max: np.ndarray | None = None
-    #: (n, 8) columns c, Phi, p_alpha, p_beta, k_min, k_max, omega_d, d_max for the compiled law.
+    reaching_rate: np.ndarray | None = None
+    #: (n, 9) columns c, Phi, p_alpha, p_beta, k_min, k_max, omega_d, d_max, q for the compiled law.
     packed: np.ndarray = field(init=False, repr=False)
 
     @classmethod
@@ -145,7 +156,7 @@ class AsmcGains:
         cls, n: int, c: ArrayLike, p_alpha: ArrayLike, p_beta: ArrayLike, error_boundary: ArrayLike,
         k_max: ArrayLike = 50.0, big_k_max: ArrayLike = 0.5, k_min: ArrayLike = 0.0, big_k_min: ArrayLike = 0.0,
         dead_zone: bool = True, disturbance_bandwidth: ArrayLike = 0.0,
-        disturbance_max: ArrayLike = DEFAULT_DISTURBANCE_MAX,
+        disturbance_max: ArrayLike = DEFAULT_DISTURBANCE_MAX, reaching_rate: ArrayLike = 0.0,
     ) -> "AsmcGains":
         def vec(value: ArrayLike, name: str, positive: bool) -> np.ndarray:
             arr = np.asarray(value, dtype=float)
@@ -166,6 +177,7 @@ class AsmcGains:
             vec(error_boundary, "error_boundary", True), vec(k_min, "k_min", False), vec(k_max, "k_max", False),
             mat(big_k_min, "big_k_min"), mat(big_k_max, "big_k_max"), bool(dead_zone),
             vec(disturbance_bandwidth, "disturbance_bandwidth", False), vec(disturbance_max, "disturbance_max", False),
+            vec(reaching_rate, "reaching_rate", False),
         )
         if np.any(gains.k_min > gains.k_max) or np.any(gains.big_k_min > gains.big_k_max):
             raise ValueError("ASMC: projection bounds need k_min <= k_max and big_k_min <= big_k_max")
@@ -181,9 +193,11 @@ class AsmcGains:
             object.__setattr__(self, "disturbance_bandwidth", np.zeros(n))
         if self.disturbance_max is None:
             object.__setattr__(self, "disturbance_max", np.full(n, DEFAULT_DISTURBANCE_MAX))
+        if self.reaching_rate is None:
+            object.__setattr__(self, "reaching_rate", np.zeros(n))
         packed = np.column_stack([
             self.c, self.c * self.error_boundary, self.p_alpha, self.p_beta, self.k_min, self.k_max,
-            self.disturbance_bandwidth, self.disturbance_max,
+            self.disturbance_bandwidth, self.disturbance_max, self.reaching_rate,
         ])
         object.__setattr__(self, "packed", np.ascontiguousarray(packed))
 
@@ -361,20 +375,22 @@ def _asmc_update(
     big_k_min: np.ndarray, big_k_max: np.ndarray, k_hat: np.ndarray, big_k_hat: np.ndarray, u_prev: np.ndarray,
     d_hat: np.ndarray, dead_zone: bool, dt: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    """``asmc_kernel`` (with ``r'' - d_hat``), ``adapt_kernel`` and ``disturbance_update`` in one
-    compiled call (columns of ``AsmcGains.packed``)."""
+    """``asmc_kernel`` (with ``r'' - q s - d_hat``), ``adapt_kernel`` and ``disturbance_update`` in
+    one compiled call (columns of ``AsmcGains.packed``)."""
     c = packed[:, 0].copy()
     phi = packed[:, 1].copy()
     n = f.shape[0]
+    reach = np.empty(n)
     rdd = np.empty(n)
     for i in range(n):
-        rdd[i] = rddot[i] - d_hat[i]
+        reach[i] = rddot[i] - packed[i, 8] * (edot[i] + c[i] * e[i])  # r'' - q s
+        rdd[i] = reach[i] - d_hat[i]
     u, s, fallback = asmc_kernel(f, g, e, edot, rdd, c, phi, k_hat, big_k_hat, u_prev)
     k_new, big_new = adapt_kernel(
         s, u, phi, packed[:, 2].copy(), packed[:, 3].copy(), k_hat, big_k_hat, packed[:, 4].copy(),
         packed[:, 5].copy(), big_k_min, big_k_max, dead_zone, dt,
     )
-    d_new = disturbance_update(f, g, edot, rddot, c, u, d_hat, packed[:, 6].copy(), packed[:, 7].copy(), dt)
+    d_new = disturbance_update(f, g, edot, reach, c, u, d_hat, packed[:, 6].copy(), packed[:, 7].copy(), dt)
     return u, s, k_new, big_new, d_new, fallback
 
 
@@ -527,7 +543,7 @@ class _TwoLinkAsmc(Controller):
     _ASMC_KEYS: ClassVar[tuple[str, ...]] = (
         "shoulder_joint", "elbow_joint", "arm", "c", "p_alpha", "p_beta", "error_boundary",
         "k_max", "big_k_max", "k_initial", "big_k_initial", "dead_zone", "disturbance_bandwidth",
-        "disturbance_max",
+        "disturbance_max", "reaching_rate",
     )
     #: Defaults of the gains, per joint in model order (shoulder, elbow).
     _DEFAULTS: ClassVar[Mapping[str, Any]] = {"c": (7.0, 7.0), "p_alpha": 100.0, "p_beta": 100.0}
@@ -586,6 +602,7 @@ class _TwoLinkAsmc(Controller):
             dead_zone=bool(p.get("dead_zone", True)),
             disturbance_bandwidth=self._per_joint(p, "disturbance_bandwidth", 0.0),
             disturbance_max=self._per_joint(p, "disturbance_max", DEFAULT_DISTURBANCE_MAX),
+            reaching_rate=self._per_joint(p, "reaching_rate", 0.0),
         )
         self._k_initial = self._per_joint(p, "k_initial", 0.0)
         big_k_initial = np.asarray(p.get("big_k_initial", 0.0), dtype=float)
@@ -714,7 +731,8 @@ class AsmcTorqueController(_TwoLinkAsmc):
 
     Params: ``c`` (1/s), ``p_alpha``, ``p_beta``, ``error_boundary`` (rad), ``k_max``,
     ``k_initial``, ``disturbance_bandwidth`` (1/s, default 0: off), ``disturbance_max``
-    (rad/s^2) (per joint: scalar, list in ``context.joints`` order or {joint: value});
+    (rad/s^2), ``reaching_rate`` (1/s, default 0: off) (per joint: scalar, list in
+    ``context.joints`` order or {joint: value});
     ``big_k_max``, ``big_k_initial`` (scalar or 2x2, model order shoulder/elbow);
     ``dead_zone``; ``arm`` (``"nominal"``, ``"physical"`` or a mapping of
     ``TwoLinkParameters`` fields, optional ``base``); ``shoulder_joint``, ``elbow_joint``.

@@ -145,6 +145,28 @@ def test_disturbance_estimate_integrates_the_whole_switching_term() -> None:
                                np.sign(w) * 0.5)
 
 
+def test_reaching_rate_adds_a_proportional_term_outside_the_estimate() -> None:
+    # q > 0: u = -g^-1 (f - r'' + q s + C de + sat(s/Phi) k_hat) (Gao and Hung 1993's constant
+    # plus proportional reaching law ds/dt = -q s - k sat(s/Phi) on the nominal model); the
+    # disturbance estimate integrates only the switching term, not q s.
+    f, g = np.array([1.0, -2.0]), np.array([[2.0, 0.5], [0.5, 4.0]])
+    e, ed, rdd = np.array([0.01, -0.3]), np.array([0.2, 0.1]), np.array([0.5, 0.0])
+    c, q, k, eps = np.array([3.0, 11.0]), np.array([5.0, 2.0]), np.array([4.0, 6.0]), 0.05
+    gains = AsmcGains.create(2, c=c, p_alpha=0.0, p_beta=0.0, error_boundary=eps, k_max=10.0, big_k_max=0.0,
+                             reaching_rate=q, disturbance_bandwidth=3.0)
+    state = AsmcState(k.copy(), np.zeros((2, 2)), np.ones(2), np.array([0.2, -0.1]))
+    out = asmc_step(gains, state, f, g, e, ed, rdd, 1e-3)
+    s = ed + c * e
+    sat = np.clip(s / (c * eps), -1.0, 1.0)
+    np.testing.assert_allclose(out.u, -np.linalg.solve(g, f + state.d_hat - rdd + q * s + c * ed + sat * k), rtol=1e-13)
+    np.testing.assert_allclose(out.state.d_hat, state.d_hat + 1e-3 * 3.0 * sat * k, rtol=1e-12)
+    # q = 0 is the text's law exactly
+    literal = AsmcGains.create(2, c=c, p_alpha=0.0, p_beta=0.0, error_boundary=eps, k_max=10.0, big_k_max=0.0)
+    plain = asmc_step(literal, AsmcState(k.copy(), np.zeros((2, 2)), np.ones(2)), f, g, e, ed, rdd, 1e-3)
+    u_hand, _, _ = asmc_kernel(f, g, e, ed, rdd, c, c * eps, k, np.zeros((2, 2)), np.ones(2))
+    np.testing.assert_array_equal(plain.u, u_hand)
+
+
 def _disturbed_plant_errors(bandwidth: float, d: np.ndarray, d_max: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
     """Regulate ``q'' = f + g u + d`` (f, g the nominal model, constant d) to 0 from q = 0.1 rad
     for 4 s at 1 kHz, zero-order hold, exact integration; k_max = 0.5 rad/s^2 < |d|.
@@ -188,6 +210,8 @@ def test_disturbance_parameters_are_checked() -> None:
         AsmcGains.create(2, c=4.0, p_alpha=2.0, p_beta=0.0, error_boundary=DEG, disturbance_bandwidth=-1.0)
     with pytest.raises(ValueError, match="disturbance_max"):
         CONTROLLERS.get("asmc_torque")({"disturbance_max": [1.0, 2.0, 3.0]}, torque_context())
+    with pytest.raises(ValueError, match="reaching_rate"):
+        AsmcGains.create(2, c=4.0, p_alpha=2.0, p_beta=0.0, error_boundary=DEG, reaching_rate=-5.0)
 
 
 # ----------------------------------------------------------------------------- bar 1
