@@ -39,8 +39,14 @@ controller:
     error_boundary: 0.0017453292519943296  # 0.1 deg
     # Phi / 15 ms = C eps / 0.015 s (rad/s^2)
     k_max: {r_shoulder_elev: 4.654211338651546, r_elbow_flex: 0.4654211338651546}
-    # equivalent-control estimate of the nominal-arm mismatch (not in the text; docs/asmc.md)
-    disturbance_bandwidth: 2.0  # 1/s
+    big_k_max: 0.1  # (rad/s^2)/(N m): K_hat |u| is switching gain too (0.5 chatters, docs/asmc.md)
+    # Not in the text (docs/asmc.md, "Tight gains"): a proportional reaching term, the
+    # equivalent-control estimate of the nominal-arm mismatch, and the nominal fiber state
+    # from the measured tendon forces with a 0.5 m/s fiber-length gain (level 2 a force loop).
+    reaching_rate: 15.0  # 1/s
+    disturbance_bandwidth: 8.0  # 1/s
+    fiber_state: tendon_force
+    backstepping: {fiber_length_gain: 0.5}
 metrics:
   settle_window: 2.0
   settling_band: 3.0

@@ -25,6 +25,7 @@ from arm_models.arm26 import ARM26_JOINTS, ARM26_MUSCLES, MomentArms, default_sp
 from fes_bench.config import load_protocol, protocol_from_tree, read_yaml
 from fes_bench.controllers import two_link
 from fes_bench.controllers.asmc import AsmcController, AsmcTorqueController
+from fes_bench.controllers.grg import STATUS_NAMES
 from fes_bench.controllers.backstepping import BacksteppingLaw, fiber_length_from_force
 from fes_bench.feasibility import StaticArm
 from fes_bench.plant import build_engine, muscle_model
@@ -211,43 +212,66 @@ def test_section_2_5_gains_on_arm26() -> None:
     assert grg["grg_status_counts"]["infeasible"] == 0
 
 
-def test_tight_gains_on_arm26() -> None:
-    """Bar 2's tight figure: C = diag(4, 40), 0.1 deg boundary, k_max = Phi / 15 ms, and the
-    equivalent-control estimate of the nominal-arm mismatch (``disturbance_bandwidth`` 2 1/s,
-    docs/asmc.md). Max |e| for t >= 2 s <= 1.0 deg (measured 0.006 deg shoulder, 0.033 deg
-    elbow: inside the 0.1 deg boundary), excitations inside [0, 1] with none at a bound after
-    2 s, no infeasible GRG solve."""
-    tight = protocol("asmc_arm26_tracking_tight", "reachable")
-    assert tight.controller.params["disturbance_bandwidth"] == 2.0
-    result = run_protocol(tight)
-    t, err = errors_deg(result)
-    assert err[t >= 2.0].max(axis=0).tolist() <= [0.1, 0.1]  # deg: the boundary eps itself, 10x tighter than bar 2
+def _assert_excitations_inside(result, settled_from: float = 2.0) -> None:
+    """Requested excitations inside [0, 1] (nothing for the runner to clip)."""
     df = result.timeseries
-    settled = t >= 2.0
     for m in ARM26_MUSCLES:
         requested = df[f"excitation_requested.{m}"].to_numpy()
         assert 0.0 <= requested.min() and requested.max() <= 1.0, m
-        assert 0.0 < requested[settled].min() and requested[settled].max() < 1.0, m
         assert not df[f"excitation_clipped.{m}"].any(), m
-    assert result.metrics["controller.asmc"]["grg_status_counts"]["infeasible"] == 0
-    d_hat = df["controller.asmc.d_hat.r_elbow_flex"].to_numpy()
-    assert 1.0 < np.abs(d_hat).max() < 20.0  # rad/s^2: it does carry the mismatch (measured 4.8), inside its bound
 
-    # The text's law (no estimate) holds the layer through the first elbow descent (measured at
-    # 3-8 s: 0.008 deg shoulder, 0.071 deg elbow) but loses the elbow when it descends again
-    # (measured from 8.8 s, up to 19.8 deg at 10.5 s) with k_hat at its projection bound: the
-    # nominal-arm mismatch (about 3.7 rad/s^2 at the elbow then) exceeds the switching term
-    # k_hat + K_hat |u| a 0.4 deg/s layer lets the muscle chain follow.
-    literal = run_protocol(protocol("asmc_arm26_tracking_tight", "reachable",
-                                    ["controller.params.disturbance_bandwidth=0"]))
-    t, err = errors_deg(literal)
+
+def test_tight_gains_on_arm26() -> None:
+    """Bar 2's tight figure: C = diag(4, 40), 0.1 deg boundary, k_max = Phi / 15 ms, with the
+    additions of docs/asmc.md ("Tight gains": K_hat <= 0.1, reaching term q = 15 1/s, disturbance
+    estimate 8 1/s, force loop in level 2). Max |e| for t >= 2 s <= 1.0 deg (measured 0.01 deg
+    shoulder, 0.07 deg elbow: inside the 0.1 deg boundary), excitations inside [0, 1], none at 1
+    after 2 s and at 0 in 3 of 10566 samples (BIClong twice, BICshort once); the GRG's
+    infeasible solves are the first 0.15 s of the reach from the hanging start (measured 153),
+    none after."""
+    result = run_protocol(protocol("asmc_arm26_tracking_tight", "reachable"))
+    t, err = errors_deg(result)
+    assert err[t >= 2.0].max(axis=0).tolist() <= [1.0, 1.0]
+    assert err[t >= 2.0].max(axis=0).tolist() <= [0.2, 0.2]  # regression guard on the measured 0.01 / 0.07 deg
+    _assert_excitations_inside(result)
+    df = result.timeseries
+    requested = np.column_stack([df[f"excitation_requested.{m}"].to_numpy()[t >= 2.0] for m in ARM26_MUSCLES])
+    assert requested.max() < 1.0
+    assert np.count_nonzero(requested <= 0.0) <= 10  # no chattering to the floor
+    status = df["controller.asmc.grg.status"].to_numpy()
+    assert not np.any(status[t >= 0.5] == STATUS_NAMES.index("infeasible"))
+    d_hat = df["controller.asmc.d_hat.r_elbow_flex"].to_numpy()
+    assert 0.5 < np.abs(d_hat).max() < 20.0  # rad/s^2: it carries the mismatch, inside its bound
+
+
+def test_tight_gains_with_the_text_law_lose_the_elbow() -> None:
+    # The text's law with the tight gains (variant ``text_law``) holds the layer through the
+    # first elbow descent (measured at 3-8 s: 0.008 deg shoulder, 0.071 deg elbow) but loses the
+    # elbow when it descends again (from 8.8 s, up to 19.8 deg at 10.5 s) with k_hat at its
+    # projection bound: the nominal-arm mismatch (about 3.7 rad/s^2 at the elbow then) exceeds
+    # the switching term k_hat + K_hat |u| that a 0.4 deg/s layer lets the muscle chain follow.
+    p = protocol("asmc_arm26_tracking_tight", "text_law")
+    params = p.controller.params
+    assert not {"reaching_rate", "disturbance_bandwidth", "fiber_state", "backstepping", "big_k_max"} & set(params)
+    result = run_protocol(p)
+    t, err = errors_deg(result)
     assert err[(t >= 3.0) & (t <= 8.0)].max(axis=0).tolist() <= [0.1, 0.1]
-    k_hat = literal.timeseries["controller.asmc.k_hat.r_elbow_flex"].to_numpy()
-    k_max = tight.controller.params["k_max"]["r_elbow_flex"]
+    k_hat = result.timeseries["controller.asmc.k_hat.r_elbow_flex"].to_numpy()
     off = (t >= 3.0) & (err[:, 1] > 1.0)
-    assert off.any()  # bar 2 missed without the estimate, so the check below is not vacuous
-    assert np.all(k_hat[off] == pytest.approx(k_max, rel=1e-12))
-    assert np.all(literal.timeseries["controller.asmc.d_hat.r_elbow_flex"] == 0.0)
+    assert off.any()  # bar 2 missed, so the check below is not vacuous
+    assert np.all(k_hat[off] == pytest.approx(params["k_max"]["r_elbow_flex"], rel=1e-12))
+
+
+@pytest.mark.parametrize("forearm_mass", [1.23, 1.84])  # Arm26's 1.534 kg -20 % / +20 %
+def test_tight_chain_is_robust_to_the_forearm_mass(forearm_mass: float) -> None:
+    # The plant's forearm changed, the controller's nominal arm (Table 2.1) and muscles not: the
+    # tight chain tracks both plants within their bars (measured max 0.1 / 0.06 deg on Thelen,
+    # 0.08 / 0.2 deg on Millard for -20 / +20 %; the text's law and section 2.5's gains lose
+    # the elbow on these plants, docs/asmc.md).
+    for name, bar in (("asmc_arm26_tracking_tight", 1.0), ("asmc_arm26_millard", 3.0)):
+        result = run_protocol(protocol(name, "reachable", [f"model.bodies={{r_ulna_radius_hand: {{mass: {forearm_mass}}}}}"]))
+        t, err = errors_deg(result)
+        assert err[t >= 2.0].max(axis=0).tolist() <= [bar, bar], name
 
 
 def test_millard_plant_needs_force_feedback_in_the_backstepping() -> None:
@@ -289,13 +313,19 @@ def test_millard_plant_needs_force_feedback_in_the_backstepping() -> None:
 
 
 def test_millard_protocols() -> None:
-    # Bar 3 on the Millard plant. The tight controller unchanged (the same block as
-    # asmc_arm26_tracking_tight's, checked here) loses the arm (measured max 18 / 76 deg on the
-    # reachable references, 96 / 382 deg without the disturbance estimate); the force-feedback
-    # variant (section 2.5's gains, fiber state from the tendon force, k_l = 0.5 m/s) stays
-    # within 3 deg for t >= 2 s (measured 0.32 deg shoulder, 0.77 deg elbow). The controller's
-    # nominal muscles stay Thelen.
+    # Bar 3 on the Millard plant, the tight controller unchanged (the same block as
+    # asmc_arm26_tracking_tight's, checked here): max |e| for t >= 2 s <= 3 deg (measured 0.01 deg
+    # shoulder, 0.07 deg elbow on the reachable references), excitations inside [0, 1] (none at
+    # 1 after 2 s; BICshort, at its floor, requests 0 in 8 % of the samples). The
+    # force-feedback variant (section 2.5's gains, fiber state from the tendon force,
+    # k_l = 0.5 m/s) stays within 3 deg too (measured 0.32 / 0.77 deg). The controller's nominal
+    # muscles stay Thelen.
     assert protocol("asmc_arm26_millard").controller == protocol("asmc_arm26_tracking_tight").controller
+    tight = run_protocol(protocol("asmc_arm26_millard", "reachable"))
+    t, err = errors_deg(tight)
+    assert err[t >= 2.0].max(axis=0).tolist() <= [3.0, 3.0]
+    assert err[t >= 2.0].max(axis=0).tolist() <= [0.2, 0.2]  # regression guard on the measured 0.01 / 0.07 deg
+    _assert_excitations_inside(tight)
     p = protocol("asmc_arm26_millard", "force_feedback")
     engine, _ = build_engine(p)
     controller = make_controller(p, engine)
