@@ -54,7 +54,8 @@ law bit for bit), in
   reaching, ``ds/dt = -q s - k sat(s/Phi)`` on the nominal model): outside the layer the text's
   law reaches at the rate of the switching term alone, which a thin layer keeps small; ``q s``
   reaches from a large error in ``~1/q`` while adding only q (<< ``k_hat/Phi``) to the gain in
-  the layer.
+  the layer. ``reaching_max`` bounds ``|q s|`` (a constant reaching rate far from the layer),
+  so that a large initial error does not ask the muscles for moments they cannot give.
 
 Controllers (registered on import):
 
@@ -134,6 +135,7 @@ class AsmcGains:
         disturbance_max: bound of |d_hat| (rad/s^2), (n,).
         reaching_rate: q (1/s), a proportional reaching term ``- q s`` (Gao and Hung 1993);
             0, the default, is the text's law.
+        reaching_max: bound of ``|q s|`` (rad/s^2), (n,); inf (the default) leaves it unbounded.
     """
 
     c: np.ndarray
@@ -148,7 +150,9 @@ class AsmcGains:
     disturbance_bandwidth: np.ndarray | None = None
     disturbance_max: np.ndarray | None = None
     reaching_rate: np.ndarray | None = None
-    #: (n, 9) columns c, Phi, p_alpha, p_beta, k_min, k_max, omega_d, d_max, q for the compiled law.
+    reaching_max: np.ndarray | None = None
+    #: (n, 10) columns c, Phi, p_alpha, p_beta, k_min, k_max, omega_d, d_max, q, max |q s| for the
+    #: compiled law.
     packed: np.ndarray = field(init=False, repr=False)
 
     @classmethod
@@ -157,12 +161,20 @@ class AsmcGains:
         k_max: ArrayLike = 50.0, big_k_max: ArrayLike = 0.5, k_min: ArrayLike = 0.0, big_k_min: ArrayLike = 0.0,
         dead_zone: bool = True, disturbance_bandwidth: ArrayLike = 0.0,
         disturbance_max: ArrayLike = DEFAULT_DISTURBANCE_MAX, reaching_rate: ArrayLike = 0.0,
+        reaching_max: ArrayLike = math.inf,
     ) -> "AsmcGains":
         def vec(value: ArrayLike, name: str, positive: bool) -> np.ndarray:
             arr = np.asarray(value, dtype=float)
             arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
             if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0 if positive else arr < 0.0):
                 raise ValueError(f"ASMC: {name!r} must be {'> 0' if positive else '>= 0'}, a scalar or {n} values; got {value!r}")
+            return np.ascontiguousarray(arr)
+
+        def bound(value: ArrayLike, name: str) -> np.ndarray:
+            arr = np.asarray(value, dtype=float)
+            arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
+            if arr.shape != (n,) or np.any(np.isnan(arr)) or np.any(arr <= 0.0):
+                raise ValueError(f"ASMC: {name!r} must be > 0 (inf: unbounded), a scalar or {n} values; got {value!r}")
             return np.ascontiguousarray(arr)
 
         def mat(value: ArrayLike, name: str) -> np.ndarray:
@@ -177,7 +189,7 @@ class AsmcGains:
             vec(error_boundary, "error_boundary", True), vec(k_min, "k_min", False), vec(k_max, "k_max", False),
             mat(big_k_min, "big_k_min"), mat(big_k_max, "big_k_max"), bool(dead_zone),
             vec(disturbance_bandwidth, "disturbance_bandwidth", False), vec(disturbance_max, "disturbance_max", False),
-            vec(reaching_rate, "reaching_rate", False),
+            vec(reaching_rate, "reaching_rate", False), bound(reaching_max, "reaching_max"),
         )
         if np.any(gains.k_min > gains.k_max) or np.any(gains.big_k_min > gains.big_k_max):
             raise ValueError("ASMC: projection bounds need k_min <= k_max and big_k_min <= big_k_max")
@@ -195,9 +207,11 @@ class AsmcGains:
             object.__setattr__(self, "disturbance_max", np.full(n, DEFAULT_DISTURBANCE_MAX))
         if self.reaching_rate is None:
             object.__setattr__(self, "reaching_rate", np.zeros(n))
+        if self.reaching_max is None:
+            object.__setattr__(self, "reaching_max", np.full(n, math.inf))
         packed = np.column_stack([
             self.c, self.c * self.error_boundary, self.p_alpha, self.p_beta, self.k_min, self.k_max,
-            self.disturbance_bandwidth, self.disturbance_max, self.reaching_rate,
+            self.disturbance_bandwidth, self.disturbance_max, self.reaching_rate, self.reaching_max,
         ])
         object.__setattr__(self, "packed", np.ascontiguousarray(packed))
 
@@ -383,7 +397,8 @@ def _asmc_update(
     reach = np.empty(n)
     rdd = np.empty(n)
     for i in range(n):
-        reach[i] = rddot[i] - packed[i, 8] * (edot[i] + c[i] * e[i])  # r'' - q s
+        qs = packed[i, 8] * (edot[i] + c[i] * e[i])  # q s, bounded by +-packed[i, 9]
+        reach[i] = rddot[i] - min(max(qs, -packed[i, 9]), packed[i, 9])
         rdd[i] = reach[i] - d_hat[i]
     u, s, fallback = asmc_kernel(f, g, e, edot, rdd, c, phi, k_hat, big_k_hat, u_prev)
     k_new, big_new = adapt_kernel(
@@ -543,7 +558,7 @@ class _TwoLinkAsmc(Controller):
     _ASMC_KEYS: ClassVar[tuple[str, ...]] = (
         "shoulder_joint", "elbow_joint", "arm", "c", "p_alpha", "p_beta", "error_boundary",
         "k_max", "big_k_max", "k_initial", "big_k_initial", "dead_zone", "disturbance_bandwidth",
-        "disturbance_max", "reaching_rate",
+        "disturbance_max", "reaching_rate", "reaching_max",
     )
     #: Defaults of the gains, per joint in model order (shoulder, elbow).
     _DEFAULTS: ClassVar[Mapping[str, Any]] = {"c": (7.0, 7.0), "p_alpha": 100.0, "p_beta": 100.0}
@@ -603,6 +618,7 @@ class _TwoLinkAsmc(Controller):
             disturbance_bandwidth=self._per_joint(p, "disturbance_bandwidth", 0.0),
             disturbance_max=self._per_joint(p, "disturbance_max", DEFAULT_DISTURBANCE_MAX),
             reaching_rate=self._per_joint(p, "reaching_rate", 0.0),
+            reaching_max=self._per_joint(p, "reaching_max", math.inf),
         )
         self._k_initial = self._per_joint(p, "k_initial", 0.0)
         big_k_initial = np.asarray(p.get("big_k_initial", 0.0), dtype=float)
@@ -731,8 +747,8 @@ class AsmcTorqueController(_TwoLinkAsmc):
 
     Params: ``c`` (1/s), ``p_alpha``, ``p_beta``, ``error_boundary`` (rad), ``k_max``,
     ``k_initial``, ``disturbance_bandwidth`` (1/s, default 0: off), ``disturbance_max``
-    (rad/s^2), ``reaching_rate`` (1/s, default 0: off) (per joint: scalar, list in
-    ``context.joints`` order or {joint: value});
+    (rad/s^2), ``reaching_rate`` (1/s, default 0: off), ``reaching_max`` (rad/s^2, default inf)
+    (per joint: scalar, list in ``context.joints`` order or {joint: value});
     ``big_k_max``, ``big_k_initial`` (scalar or 2x2, model order shoulder/elbow);
     ``dead_zone``; ``arm`` (``"nominal"``, ``"physical"`` or a mapping of
     ``TwoLinkParameters`` fields, optional ``base``); ``shoulder_joint``, ``elbow_joint``.

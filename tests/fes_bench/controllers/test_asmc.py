@@ -160,6 +160,12 @@ def test_reaching_rate_adds_a_proportional_term_outside_the_estimate() -> None:
     sat = np.clip(s / (c * eps), -1.0, 1.0)
     np.testing.assert_allclose(out.u, -np.linalg.solve(g, f + state.d_hat - rdd + q * s + c * ed + sat * k), rtol=1e-13)
     np.testing.assert_allclose(out.state.d_hat, state.d_hat + 1e-3 * 3.0 * sat * k, rtol=1e-12)
+    # reaching_max bounds |q s| (here q s = (1.15, -6.4) rad/s^2 against 0.5)
+    bounded = AsmcGains.create(2, c=c, p_alpha=0.0, p_beta=0.0, error_boundary=eps, k_max=10.0, big_k_max=0.0,
+                               reaching_rate=q, reaching_max=0.5)
+    out_b = asmc_step(bounded, state, f, g, e, ed, rdd, 1e-3)
+    np.testing.assert_allclose(out_b.u, -np.linalg.solve(g, f + state.d_hat - rdd + np.clip(q * s, -0.5, 0.5) + c * ed
+                                                         + sat * k), rtol=1e-13)
     # q = 0 is the text's law exactly
     literal = AsmcGains.create(2, c=c, p_alpha=0.0, p_beta=0.0, error_boundary=eps, k_max=10.0, big_k_max=0.0)
     plain = asmc_step(literal, AsmcState(k.copy(), np.zeros((2, 2)), np.ones(2)), f, g, e, ed, rdd, 1e-3)
@@ -212,6 +218,8 @@ def test_disturbance_parameters_are_checked() -> None:
         CONTROLLERS.get("asmc_torque")({"disturbance_max": [1.0, 2.0, 3.0]}, torque_context())
     with pytest.raises(ValueError, match="reaching_rate"):
         AsmcGains.create(2, c=4.0, p_alpha=2.0, p_beta=0.0, error_boundary=DEG, reaching_rate=-5.0)
+    with pytest.raises(ValueError, match="reaching_max"):
+        AsmcGains.create(2, c=4.0, p_alpha=2.0, p_beta=0.0, error_boundary=DEG, reaching_max=0.0)
 
 
 # ----------------------------------------------------------------------------- bar 1
