@@ -129,13 +129,13 @@ class AsmcGains:
             ``boundary_layer = c * eps`` (rad/s).
         k_min, k_max: projection box of k_hat (rad/s^2), (n,).
         big_k_min, big_k_max: projection box of K_hat ((rad/s^2)/(N m)), (n, n).
-        dead_zone: adapt only outside the boundary layer.
         disturbance_bandwidth: omega_d (1/s), bandwidth of the equivalent-control estimate
             d_hat (``disturbance_update``); 0, the default, is the text's law.
         disturbance_max: bound of |d_hat| (rad/s^2), (n,).
         reaching_rate: q (1/s), a proportional reaching term ``- q s`` (Gao and Hung 1993);
             0, the default, is the text's law.
         reaching_max: bound of ``|q s|`` (rad/s^2), (n,); inf (the default) leaves it unbounded.
+        dead_zone: adapt only outside the boundary layer.
     """
 
     c: np.ndarray
@@ -146,11 +146,11 @@ class AsmcGains:
     k_max: np.ndarray
     big_k_min: np.ndarray
     big_k_max: np.ndarray
+    disturbance_bandwidth: np.ndarray
+    disturbance_max: np.ndarray
+    reaching_rate: np.ndarray
+    reaching_max: np.ndarray
     dead_zone: bool = True
-    disturbance_bandwidth: np.ndarray | None = None
-    disturbance_max: np.ndarray | None = None
-    reaching_rate: np.ndarray | None = None
-    reaching_max: np.ndarray | None = None
     #: (n, 10) columns c, Phi, p_alpha, p_beta, k_min, k_max, omega_d, d_max, q, max |q s| for the
     #: compiled law.
     packed: np.ndarray = field(init=False, repr=False)
@@ -163,18 +163,13 @@ class AsmcGains:
         disturbance_max: ArrayLike = DEFAULT_DISTURBANCE_MAX, reaching_rate: ArrayLike = 0.0,
         reaching_max: ArrayLike = math.inf,
     ) -> "AsmcGains":
-        def vec(value: ArrayLike, name: str, positive: bool) -> np.ndarray:
+        def vec(value: ArrayLike, name: str, positive: bool, inf_ok: bool = False) -> np.ndarray:
             arr = np.asarray(value, dtype=float)
             arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
-            if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0 if positive else arr < 0.0):
-                raise ValueError(f"ASMC: {name!r} must be {'> 0' if positive else '>= 0'}, a scalar or {n} values; got {value!r}")
-            return np.ascontiguousarray(arr)
-
-        def bound(value: ArrayLike, name: str) -> np.ndarray:
-            arr = np.asarray(value, dtype=float)
-            arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
-            if arr.shape != (n,) or np.any(np.isnan(arr)) or np.any(arr <= 0.0):
-                raise ValueError(f"ASMC: {name!r} must be > 0 (inf: unbounded), a scalar or {n} values; got {value!r}")
+            finite = not np.any(np.isnan(arr)) if inf_ok else np.all(np.isfinite(arr))
+            if arr.shape != (n,) or not finite or np.any(arr <= 0.0 if positive else arr < 0.0):
+                allowed = f"{'> 0' if positive else '>= 0'}{' (inf: unbounded)' if inf_ok else ''}"
+                raise ValueError(f"ASMC: {name!r} must be {allowed}, a scalar or {n} values; got {value!r}")
             return np.ascontiguousarray(arr)
 
         def mat(value: ArrayLike, name: str) -> np.ndarray:
@@ -187,9 +182,10 @@ class AsmcGains:
         gains = cls(
             vec(c, "c", True), vec(p_alpha, "p_alpha", False), vec(p_beta, "p_beta", False),
             vec(error_boundary, "error_boundary", True), vec(k_min, "k_min", False), vec(k_max, "k_max", False),
-            mat(big_k_min, "big_k_min"), mat(big_k_max, "big_k_max"), bool(dead_zone),
+            mat(big_k_min, "big_k_min"), mat(big_k_max, "big_k_max"),
             vec(disturbance_bandwidth, "disturbance_bandwidth", False), vec(disturbance_max, "disturbance_max", False),
-            vec(reaching_rate, "reaching_rate", False), bound(reaching_max, "reaching_max"),
+            vec(reaching_rate, "reaching_rate", False), vec(reaching_max, "reaching_max", True, inf_ok=True),
+            bool(dead_zone),
         )
         if np.any(gains.k_min > gains.k_max) or np.any(gains.big_k_min > gains.big_k_max):
             raise ValueError("ASMC: projection bounds need k_min <= k_max and big_k_min <= big_k_max")
@@ -200,15 +196,6 @@ class AsmcGains:
         return self.c.size
 
     def __post_init__(self) -> None:
-        n = self.c.size
-        if self.disturbance_bandwidth is None:
-            object.__setattr__(self, "disturbance_bandwidth", np.zeros(n))
-        if self.disturbance_max is None:
-            object.__setattr__(self, "disturbance_max", np.full(n, DEFAULT_DISTURBANCE_MAX))
-        if self.reaching_rate is None:
-            object.__setattr__(self, "reaching_rate", np.zeros(n))
-        if self.reaching_max is None:
-            object.__setattr__(self, "reaching_max", np.full(n, math.inf))
         packed = np.column_stack([
             self.c, self.c * self.error_boundary, self.p_alpha, self.p_beta, self.k_min, self.k_max,
             self.disturbance_bandwidth, self.disturbance_max, self.reaching_rate, self.reaching_max,

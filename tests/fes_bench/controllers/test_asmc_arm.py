@@ -185,6 +185,15 @@ def test_chapter_2_shoulder_reference_is_infeasible_the_reachable_one_is_not() -
 
 
 # ----------------------------------------------------------------------------- the muscle chain
+def _assert_excitations_inside(result) -> None:
+    """Requested excitations inside [0, 1] (nothing for the runner to clip)."""
+    df = result.timeseries
+    for m in ARM26_MUSCLES:
+        requested = df[f"excitation_requested.{m}"].to_numpy()
+        assert 0.0 <= requested.min() and requested.max() <= 1.0, m
+        assert not df[f"excitation_clipped.{m}"].any(), m
+
+
 def test_section_2_5_gains_on_arm26() -> None:
     # Bars 2 and 4 with section 2.5's gains. On the chapter-2 reference the shoulder cannot
     # follow (measured max 41 deg after 2 s, 44 % of the GRG solves infeasible); on the
@@ -200,25 +209,14 @@ def test_section_2_5_gains_on_arm26() -> None:
     result = run_protocol(protocol("asmc_arm26_tracking", "reachable"))
     t, err = errors_deg(result)
     assert err[t >= 2.0].max(axis=0).tolist() <= [1.5, 1.5]
+    _assert_excitations_inside(result)
     df = result.timeseries
     settled = df["time"].to_numpy() >= 2.0
     for m in ARM26_MUSCLES:
-        requested = df[f"excitation_requested.{m}"].to_numpy()
-        assert 0.0 <= requested.min() and requested.max() <= 1.0, m
-        assert requested[settled].max() < 0.999, m  # measured peak 0.72 (BIClong)
-        assert not df[f"excitation_clipped.{m}"].any(), m
+        assert df[f"excitation_requested.{m}"].to_numpy()[settled].max() < 0.999, m  # measured peak 0.72 (BIClong)
     grg = result.metrics["controller.asmc"]
     assert grg["grg_mean_iterations"] < 5.0
     assert grg["grg_status_counts"]["infeasible"] == 0
-
-
-def _assert_excitations_inside(result, settled_from: float = 2.0) -> None:
-    """Requested excitations inside [0, 1] (nothing for the runner to clip)."""
-    df = result.timeseries
-    for m in ARM26_MUSCLES:
-        requested = df[f"excitation_requested.{m}"].to_numpy()
-        assert 0.0 <= requested.min() and requested.max() <= 1.0, m
-        assert not df[f"excitation_clipped.{m}"].any(), m
 
 
 def test_tight_gains_on_arm26() -> None:
