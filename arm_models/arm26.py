@@ -47,6 +47,7 @@ import numpy as np
 from dm_control import mjcf
 
 from .osim import MUSCLE_PROPERTY_NAMES, Joint, OsimModel, read_osim
+from .sparse import tendon_jacobian
 
 ARM26_JOINTS: tuple[str, ...] = ("r_shoulder_elev", "r_elbow_flex")
 ARM26_MUSCLES: tuple[str, ...] = ("TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA")
@@ -622,7 +623,7 @@ class MomentArms:
         if not identity:  # build_mjcf orders joints and tendons as ARM26_*; guard the fast path
             raise RuntimeError("unexpected joint/tendon order in the compiled Arm26")
         self._lengths = self.data.ten_length
-        self._jac = self.data.ten_J.reshape(m.ntendon, m.nv)
+        self._jac = np.empty((m.ntendon, m.nv))
         self._moment = np.empty((m.ntendon, m.nv))
 
     def at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -632,6 +633,7 @@ class MomentArms:
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_comPos(self.model, d)
         mujoco.mj_tendon(self.model, d)
+        tendon_jacobian(self.model, d, out=self._jac)
         np.negative(self._jac, out=self._moment)
         return self._lengths, self._moment
 

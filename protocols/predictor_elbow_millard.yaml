@@ -6,7 +6,8 @@ description: >-
   these muscles the elbow cannot be held above 99 deg (fes_bench.feasibility: full BRA, net of the
   triceps' passive pull, gives 2.36 N m against 2.69 N m of gravity at 100 deg), so the upper half
   of this reference is unreachable; the `reachable` variant moves it to 55-95 deg, the
-  `all_flexors` variant gives the same controller BIClong and BICshort too.
+  `all_flexors` variant gives the same controller every elbow muscle (BIClong, BICshort and
+  TRIlong too).
 model:
   muscle_model: millard
   muscles:
@@ -66,8 +67,10 @@ variants:
       r_elbow_flex:
         units: deg
         signal: {tanh: {amplitude: -20.0, gain: 3.0, offset: 75.0, of: {sine: {amplitude: 1.0, angular_frequency: 5.0}}}}
-  # The same controller, not retuned, given all three elbow flexors (BRA, BIClong, BICshort) as
-  # its agonist group: the forearm can then be held up to the reference's 120 deg.
+  # The same controller, not retuned, given every muscle that crosses the elbow: all three
+  # flexors (BRA, BIClong, BICshort) as its agonist group, so the forearm can be held up to the
+  # reference's 120 deg, and all three triceps heads (TRIlong too: with the shoulder locked it
+  # acts on the elbow only) as its antagonists, so the down-swings are as fast as the rises.
   all_flexors:
     controller:
       name: predictor
@@ -89,7 +92,7 @@ variants:
         sigma_0: 0.0
         u_max: 1.0
       mapping:
-        r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed]}
+        r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
   # The Thelen-tuned controller of predictor_elbow_sine's `tuned` variant, not retuned.
   tuned:
     controller:

@@ -73,6 +73,7 @@ try:
         default_spec,
         load_wraps,
     )
+    from arm_models.sparse import tendon_jacobian
 except ImportError:  # the OpenSim venv, which only runs the ``sweep`` command
     if sys.argv[1:2] != ["sweep"]:
         raise
@@ -225,12 +226,13 @@ class Candidate:
         m, d = self.model, self.data
         n = len(shoulder)
         length, moment, gap = np.empty(n), np.empty(n), np.zeros(n)
-        jac = d.ten_J.reshape(m.ntendon, m.nv)
+        jac = np.empty((m.ntendon, m.nv))
         for i, q in enumerate(shoulder):
             d.qpos[:] = (q, 0.0)
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             mujoco.mj_tendon(m, d)
+            tendon_jacobian(m, d, out=jac)  # ten_J is sparse, its layout version-dependent
             length[i] = d.ten_length[self.tid]
             moment[i] = -jac[self.tid, 0]
             if want_gap is not None and want_gap[i] and not self._wrapped():

@@ -15,8 +15,8 @@ shorten some):
   against y_m (saturated 1.2 %), |r - y| 1.03/1.02 deg, RMS 1.44 deg.
 * Millard: RMS y - y_m 0.012 deg, y - r 13.6 deg (static limit 99 deg); ``reachable``
   (55-95 deg) RMS y - r 3.67 deg; ``all_flexors`` (BIClong and BICshort added to the agonists,
-  the controller unchanged) RMS y - r 2.99 deg, y - y_m 0.022 deg; the unsaturated reference
-  model alone lags r by 1.65 deg.
+  and TRIlong to the antagonists, the controller unchanged) RMS y - r 2.73 deg, y - y_m 0.022 deg;
+  the unsaturated reference model alone lags r by 1.65 deg.
 * MIMO ``reachable`` (20 s): RMS after 2 s 0.10 deg (shoulder), 0.24 deg (elbow), unsaturated;
   with F = I (no decoupling) 3.6 / 2.5 deg, the shoulder command saturated 62 %.
 * Fig. 5.18 reference: RMS after 1 s 0.94 deg (section 5.9), 0.12 deg (``tuned``), 0.57 deg
@@ -261,10 +261,15 @@ def test_millard_without_retuning() -> None:
 
 def test_millard_with_every_elbow_flexor_meets_the_bar() -> None:
     """Bar 4 against r: what stops section 5.9's mapping is BRA's strength, not the controller.
-    The same controller (section 5.9's parameters, not retuned) given BRA, BIClong and BICshort
-    as its agonist group follows the whole 80-120 deg reference: RMS y - r after 1 s within the
-    bar's 3 deg (measured 2.99 deg, almost all of it the reference model's own lag: y - y_m
-    0.022 deg), stable to the end."""
+    The same controller (section 5.9's parameters, not retuned) given every muscle that crosses
+    the elbow (agonists BRA, BIClong, BICshort; antagonists TRIlat, TRImed and TRIlong, which
+    with the shoulder locked acts on the elbow only) follows the whole 80-120 deg reference:
+    RMS y - r after 1 s within the bar's 3 deg with margin (measured 2.73 deg on the locked
+    stack; 2.99-3.02 deg without TRIlong, which sat on the bar), y - y_m 0.022 deg: the command is
+    saturated 99 % of the time, so the error is the muscles' speed. Stable to the end.
+
+    The 2.85 deg assertion is the bar less 5 %: a figure closer to 3 deg than that flips with a
+    floating-point library version (issue 13), so it would not count as meeting the bar."""
     res = run("predictor_elbow_millard", variant="all_flexors")
     t = res.timeseries["time"].to_numpy()
     assert np.isfinite(res.timeseries.select_dtypes("number").to_numpy()).all()
@@ -272,7 +277,7 @@ def test_millard_with_every_elbow_flexor_meets_the_bar() -> None:
     late = t >= 1.0
     assert y.max() > 119.0  # above the 99 deg that BRA alone can hold
     assert rms((y - ym)[late]) <= 0.1
-    assert rms((y - r)[late]) <= 3.0
+    assert rms((y - r)[late]) <= 2.85
 
 
 def test_predictor_against_asmc_on_fig_5_18() -> None:
