@@ -8,7 +8,7 @@ from typing import Any
 def best_run_info(protocol: Any, repeats: int) -> dict[str, Any]:
     """``RunResult.info`` of the fastest of ``repeats`` runs (by the simulation loop's wall time),
     after one warm-up run that compiles or loads the kernels."""
-    from fes_bench.runner import run_protocol
+    from fes_bench.run.protocol_run import run_protocol
 
     run_protocol(protocol)
     best: dict[str, Any] | None = None

@@ -46,7 +46,7 @@ CASES = (
 
 def controller_cost(proto) -> float:
     """Mean wall time (us) of ``controller.compute`` over one run of ``proto``."""
-    from fes_bench import runner
+    from fes_bench.run import runner
 
     spent: list[int] = []
     original = runner.make_controller
@@ -73,7 +73,7 @@ def controller_cost(proto) -> float:
 
 
 def measure(name: str, variant: str | None, repeats: int) -> dict[str, float]:
-    from fes_bench.config import load_protocol
+    from fes_bench.run.load import load_protocol
 
     proto = load_protocol(ROOT / "protocols" / f"{name}.yaml", variant=variant)
     best = best_run_info(proto, repeats)

@@ -47,7 +47,7 @@ BAR_RTF = 50.0
 
 
 def closed_loop(repeats: int) -> dict[str, dict[str, float]]:
-    from fes_bench.config import load_protocol
+    from fes_bench.run.load import load_protocol
     from fes_bench.controllers.predictor import _PredictorBase
 
     out = {}
@@ -64,8 +64,8 @@ def closed_loop(repeats: int) -> dict[str, dict[str, float]]:
 
 def engine_alone(repeats: int) -> float:
     """Wall time per physics step (s) of the plant of ``predictor_elbow_sine`` run open loop."""
-    from fes_bench.config import load_protocol
-    from fes_bench.plant import build_engine
+    from fes_bench.run.load import load_protocol
+    from fes_bench.plant.build import build_engine
 
     proto = load_protocol(ROOT / "protocols" / "predictor_elbow_sine.yaml", [f"simulation.duration={DURATION}"])
     engine, _ = build_engine(proto)
@@ -85,10 +85,10 @@ def engine_alone(repeats: int) -> float:
 
 def predictor_call(variant: str | None, calls: int = 20000) -> tuple[float, float]:
     """Wall time (s) of one ``compute`` and one ``internal_values`` call, fed a smooth y."""
-    from fes_bench.config import load_protocol
+    from fes_bench.run.load import load_protocol
     from fes_bench.controllers import Observation, ReferenceSample
-    from fes_bench.plant import build_engine
-    from fes_bench.runner import make_controller
+    from fes_bench.plant.build import build_engine
+    from fes_bench.run.runner import make_controller
 
     proto = load_protocol(ROOT / "protocols" / "predictor_elbow_sine.yaml", [], variant)
     engine, _ = build_engine(proto)
@@ -109,8 +109,8 @@ def predictor_call(variant: str | None, calls: int = 20000) -> tuple[float, floa
 
 
 def long_runs() -> None:
-    from fes_bench.config import load_protocol
-    from fes_bench.runner import run_protocol
+    from fes_bench.run.load import load_protocol
+    from fes_bench.run.protocol_run import run_protocol
 
     print("\npredictor_elbow_fast, 300 s (dissertation: mean |y_m - y| 1.81 deg, std 2.48 deg):")
     for variant in (None, "tuned"):

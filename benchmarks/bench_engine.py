@@ -54,7 +54,7 @@ print(json.dumps(out))
 
 
 def single_runs(repeats: int) -> dict[str, dict[str, float]]:
-    from fes_bench.config import load_protocol
+    from fes_bench.run.load import load_protocol
 
     out = {}
     for path in sorted((ROOT / "protocols" / "validation").glob("*.yaml")):
@@ -70,9 +70,9 @@ def batch_run(instances: int, repeats: int) -> dict[str, float]:
     import numba
 
     from arm_models.arm26 import compile_arm
-    from fes_bench.config import load_protocol
-    from fes_bench.engine import BatchEngine
-    from fes_bench.plant import arm_spec, muscle_model
+    from fes_bench.run.load import load_protocol
+    from fes_bench.plant.engine import BatchEngine
+    from fes_bench.plant.build import arm_spec, muscle_model
     from muscles import Thelen2003Muscle
 
     proto = load_protocol(ROOT / "protocols" / "validation" / "opensim_elbow_slow_thelen.yaml")
@@ -92,8 +92,8 @@ def batch_run(instances: int, repeats: int) -> dict[str, float]:
     t = np.arange(proto.simulation.steps + 1) * h
     names = arms[0].muscle_names
     exc = proto.controller.params["excitations"]
-    from fes_bench.schema import Problems, convert
-    from fes_bench.signals import SignalNode
+    from fes_bench.protocol.schema import Problems, convert
+    from fes_bench.protocol.signals import SignalNode
 
     u = np.zeros((t.size, len(names)))
     for i, m in enumerate(names):

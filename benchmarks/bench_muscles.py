@@ -1,8 +1,8 @@
 """Time the muscle kernels the simulation engine calls, Thelen2003 and Millard2012 side by side.
 
 Both models are built for the six Arm26 muscles as a protocol builds them
-(``fes_bench.plant.muscle_model`` on the default Arm26 spec). A compiled driver loop then
-replays what ``fes_bench.engine`` does every 1 ms physics step, for each muscle:
+(``fes_bench.plant.build.muscle_model`` on the default Arm26 spec). A compiled driver loop then
+replays what ``fes_bench.plant.engine`` does every 1 ms physics step, for each muscle:
 ``muscles.kernels.fiber_step`` then ``muscles.kernels.tendon_force`` at the end-of-step
 activation and MTU length/velocity. The MTU lengths and activations follow 0.5 Hz
 sinusoids like those of the validation protocol ``opensim_elbow_slow_millard`` (MTU length
@@ -28,9 +28,10 @@ import numba
 import numpy as np
 
 from arm_models.arm26 import default_spec
-from fes_bench.plant import muscle_model
+from fes_bench.plant.build import muscle_model
 from muscles import kernels as mk
-from muscles.base import N_OUT, MuscleModel
+from muscles.base import MuscleModel
+from muscles.outputs import N_OUT
 
 H = 1e-3  # s, the physics step of the validation protocols
 

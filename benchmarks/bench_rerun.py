@@ -51,8 +51,8 @@ def main() -> int:
     import rerun  # noqa: F401  (timed: the one-off import cost a CLI run pays)
 
     import_s = time.perf_counter() - t0
-    from fes_bench.config import load_protocol
-    from fes_bench.runner import run_protocol
+    from fes_bench.run.load import load_protocol
+    from fes_bench.run.protocol_run import run_protocol
     from fes_bench.sinks.rerun import RerunMode, RerunSink
 
     proto = load_protocol(args.protocol, [])

@@ -63,7 +63,7 @@ def main() -> int:
 
     import pandas as pd
 
-    from fes_bench.studies_exec import VOLATILE_COLUMNS
+    from fes_bench.studies.execute import VOLATILE_COLUMNS
 
     root = args.out or Path(tempfile.mkdtemp(prefix="bench_study_"))
     for sub in ("local", "dask"):

@@ -1,6 +1,6 @@
 """The ``fes-bench`` command line.
 
-Commands: ``run``, ``validate``, ``list``, ``geometry``, ``equilibrium``, ``compare``,
+Commands: ``run``, ``validate``, ``list``, ``schema``, ``geometry``, ``equilibrium``, ``compare``,
 ``plot``, ``tremor-sweep``, ``study``. Bad input (a broken protocol, a missing file, an
 invalid option) prints a message naming the file, the key and what is allowed, and exits
 with code 2 -- never a traceback. ``--debug`` shows tracebacks of unexpected errors.
@@ -15,13 +15,11 @@ import warnings
 from pathlib import Path
 from typing import Sequence
 
+from fes_bench.errors import ConfigError, SimulationDiverged, UsageError
+
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
-
-
-class UsageError(Exception):
-    """Bad input on the command line or in a file: exit code 2 with this message."""
 
 
 def _quiet_imports() -> None:
@@ -46,16 +44,16 @@ def _progress_bar(enabled: bool, label: str):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .config import load_protocol
-    from .results import run_folder, write_run
-    from .runner import run_protocol
+    from fes_bench.run.load import load_protocol
+    from fes_bench.run.results import run_folder, write_run
+    from fes_bench.run.protocol_run import run_protocol
 
     proto = load_protocol(args.protocol, args.set, args.variant)
     folder = run_folder(proto, args.out)
     sink = None
     rerun_mode = args.rerun or ("save" if proto.outputs.rerun else "off")
     if rerun_mode.strip().lower() != "off":
-        from .sinks.rerun import make_sink
+        from fes_bench.sinks.rerun import make_sink
 
         try:
             sink = make_sink(rerun_mode, folder)  # streams during the run (live modes: to the viewer)
@@ -76,7 +74,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _print_summary(result, folder: Path) -> None:
-    from .metrics import summary_rows
+    from fes_bench.analysis.metrics import summary_rows
 
     info = result.info
     print(f"{result.protocol.name}: {info['simulated_time_s']:.3g} s simulated in {info['wall_time_s']:.3g} s "
@@ -97,14 +95,13 @@ def _print_summary(result, folder: Path) -> None:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from .config import load_protocol
-    from .schema import ConfigError
+    from fes_bench.run.load import load_protocol
 
     status = EXIT_OK
     for f in args.files:
         try:
             if _is_study(f):
-                from .studies import load_study
+                from fes_bench.studies.spec import load_study
 
                 load_study(f, args.set)
             else:
@@ -117,7 +114,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _is_study(path: str) -> bool:
-    from .config import read_yaml
+    from fes_bench.protocol.spec import read_yaml
 
     try:
         tree = read_yaml(path)
@@ -126,11 +123,37 @@ def _is_study(path: str) -> bool:
     return isinstance(tree, dict) and "base" in tree and "perturb" in tree
 
 
+def cmd_schema(args: argparse.Namespace) -> int:
+    import json
+
+    from fes_bench.protocol.json_schema import dataclass_schema, protocol_schema
+
+    if args.kind == "protocol":
+        import fes_bench.run.load  # noqa: F401  (registers the built-in plug-ins)
+        from fes_bench.controllers import CONTROLLERS
+
+        schema = protocol_schema(dict(CONTROLLERS.items()))
+    else:
+        from fes_bench.studies.spec import StudyFile
+
+        schema = dataclass_schema(StudyFile, "fes-bench study")
+    text = json.dumps(schema, indent=1) + "\n"
+    if args.out:
+        try:
+            Path(args.out).write_text(text)
+        except OSError as exc:
+            raise UsageError(f"--out {args.out}: cannot write: {exc.strerror or exc}") from None
+        print(f"wrote {args.out}")
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from muscles import muscle_models
 
-    from .controllers import CONTROLLERS
-    from .signals import SIGNALS
+    from fes_bench.controllers import CONTROLLERS
+    from fes_bench.protocol.signals import SIGNALS
 
     def section(title: str, items: list[tuple[str, str]]) -> None:
         print(f"{title}:")
@@ -143,7 +166,7 @@ def cmd_list(args: argparse.Namespace) -> int:
     section("controllers", [(n, c.description) for n, c in CONTROLLERS.items()])
     section("reference signals", [(n, c.description) for n, c in SIGNALS.items()])
     try:
-        from .tremor import TREMOR_MODELS
+        from fes_bench.protocol.tremor import TREMOR_MODELS
 
         section("tremor models", [(n, c.description) for n, c in TREMOR_MODELS.items()])
     except ImportError:
@@ -151,7 +174,7 @@ def cmd_list(args: argparse.Namespace) -> int:
     root = _protocols_dir()
     protos = []
     if root is not None:
-        from .config import read_yaml
+        from fes_bench.protocol.spec import read_yaml
 
         for f in sorted(root.rglob("*.yaml")):
             try:
@@ -190,7 +213,7 @@ def cmd_geometry(args: argparse.Namespace) -> int:
 
     from arm_models.arm26 import compile_arm, default_spec
 
-    from .geometry import compare_geometry, geometry_table, plot_geometry
+    from fes_bench.plant.geometry import compare_geometry, geometry_table, plot_geometry
 
     postures = _read_postures(args.postures)
     arm = compile_arm(default_spec())
@@ -213,7 +236,7 @@ def cmd_geometry(args: argparse.Namespace) -> int:
 
 
 def cmd_equilibrium(args: argparse.Namespace) -> int:
-    from .equilibrium import equilibrium_table
+    from fes_bench.plant.equilibrium import equilibrium_table
 
     postures = _read_postures(args.postures)
     try:
@@ -229,13 +252,13 @@ def cmd_equilibrium(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from .compare import compare_runs
+    from fes_bench.analysis.compare import compare_runs
 
     return compare_runs(args.run, args.other, plot=args.plot, signals=args.signals)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .plots import plot_run
+    from fes_bench.analysis.plots import plot_run
 
     for path in plot_run(args.run, args.out):
         print(f"wrote {path}")
@@ -243,13 +266,13 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_tremor_sweep(args: argparse.Namespace) -> int:
-    from .tremor import tremor_sweep
+    from fes_bench.experiments.tremor_sweep import tremor_sweep
 
     return tremor_sweep(args.protocol, args.frequencies, args.controllers, args.out, args.set, quiet=args.quiet)
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from .studies import run_study_cli
+    from fes_bench.studies.run import run_study_cli
 
     return run_study_cli(args)
 
@@ -273,6 +296,11 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("files", nargs="+")
     v.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")
     v.set_defaults(fn=cmd_validate)
+
+    sc = sub.add_parser("schema", help="JSON Schema of protocol or study files, for an editor's YAML support")
+    sc.add_argument("kind", choices=["protocol", "study"])
+    sc.add_argument("--out", help="write it to this file (default: print it)")
+    sc.set_defaults(fn=cmd_schema)
 
     ls = sub.add_parser("list", help="registered models, controllers, signals and shipped protocols")
     ls.set_defaults(fn=cmd_list)
@@ -331,7 +359,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     _quiet_imports()
     parser = build_parser()
     args = parser.parse_args(argv)
-    from .schema import ConfigError
 
     try:
         return int(args.fn(args) or 0)
@@ -347,8 +374,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - last line of defence: a message, not a traceback
         if args.debug:
             raise
-        from .engine import SimulationDiverged
-
         kind = "simulation diverged" if isinstance(exc, SimulationDiverged) else type(exc).__name__
         print(f"fes-bench {args.command}: {kind}: {exc}\n(run with --debug for a traceback)", file=sys.stderr)
         return EXIT_FAILURE

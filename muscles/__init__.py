@@ -19,9 +19,10 @@ from .base import (
     properties_from_overrides,
     register_muscle_model,
 )
-from .millard2012 import Millard2012EquilibriumMuscle, Millard2012Properties
+from .millard2012 import Millard2012Properties
+from .models import Millard2012EquilibriumMuscle, Thelen2003Muscle
 from .properties import MuscleProperties
-from .thelen2003 import Thelen2003Muscle, Thelen2003Properties
+from .thelen2003 import Thelen2003Properties
 
 __all__ = [
     "Millard2012EquilibriumMuscle",

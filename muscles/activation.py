@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from ._jit import kernel
+from muscles.jit import kernel
 from .properties import (
     ACTIVATION_OPENSIM,
     P_ACTIVATION_DYNAMICS,

@@ -19,49 +19,14 @@ batch shape: inputs of shape ``(..., n_muscles)``.
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
 from typing import Callable, ClassVar, Iterator, Mapping, Sequence, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import kernels
+from .outputs import N_OUT, MuscleQuantities
 from .properties import MuscleProperties
-
-# Slots of the evaluation output vector.
-O_TENDON_FORCE = 0
-O_FIBER_LENGTH = 1
-O_FIBER_VELOCITY = 2
-O_PENNATION = 3
-O_TENDON_LENGTH = 4
-O_ACTIVE_FIBER_FORCE = 5  # a f_al f_v F0 (along the fiber), OpenSim getActiveFiberForce
-O_PASSIVE_FIBER_FORCE = 6  # passive (and, for Millard, damping) force along the fiber
-O_FAL = 7
-O_FV = 8
-O_FPE = 9
-O_FSE = 10
-N_OUT = 11
-
-
-@dataclass(frozen=True)
-class MuscleQuantities:
-    """Muscle quantities at a state, each of shape ``(..., n_muscles)`` (SI units)."""
-
-    tendon_force: np.ndarray
-    fiber_length: np.ndarray
-    fiber_velocity: np.ndarray
-    pennation_angle: np.ndarray
-    tendon_length: np.ndarray
-    active_fiber_force: np.ndarray
-    passive_fiber_force: np.ndarray
-    active_force_length_multiplier: np.ndarray
-    force_velocity_multiplier: np.ndarray
-    passive_force_multiplier: np.ndarray
-    tendon_force_multiplier: np.ndarray
-
-    @classmethod
-    def from_out(cls, out: np.ndarray) -> "MuscleQuantities":
-        return cls(*(out[..., k] for k in range(N_OUT)))
-
 
 _REGISTRY: dict[str, type["MuscleModel"]] = {}
 M = TypeVar("M", bound=type["MuscleModel"])
@@ -176,8 +141,6 @@ class MuscleModel(abc.ABC):
         self, activation: ArrayLike, fiber_length: ArrayLike, mtu_length: ArrayLike, mtu_velocity: ArrayLike = 0.0
     ) -> MuscleQuantities:
         """Every muscle quantity at the given state (inputs broadcast to ``(..., n_muscles)``)."""
-        from . import kernels
-
         shape, params, (a, lf, lmt, vmt) = self._broadcast(activation, fiber_length, mtu_length, mtu_velocity)
         out = np.empty((a.size, N_OUT))
         kernels.evaluate_many(self.kind, params, a, lf, lmt, vmt, out)
@@ -190,8 +153,6 @@ class MuscleModel(abc.ABC):
 
         Raises ``ValueError`` naming the muscle when no equilibrium exists.
         """
-        from . import kernels
-
         shape, params, (a, lmt, vmt) = self._broadcast(activation, mtu_length, mtu_velocity)
         lf = np.empty(a.size)
         kernels.equilibrium_many(self.kind, params, a, lmt, vmt, lf)
@@ -228,8 +189,6 @@ class MuscleModel(abc.ABC):
         dt: float,
     ) -> np.ndarray:
         """Fiber length after an implicit step of ``dt`` s (end-of-step a, MTU length/velocity)."""
-        from . import kernels
-
         shape, params, (a, lf, lmt, vmt) = self._broadcast(activation, fiber_length, mtu_length, mtu_velocity)
         new = np.empty(a.size)
         kernels.fiber_step_many(self.kind, params, a, lf, lmt, vmt, float(dt), new)
@@ -237,8 +196,6 @@ class MuscleModel(abc.ABC):
 
     def activation_step(self, activation: ArrayLike, excitation: ArrayLike, dt: float) -> np.ndarray:
         """Activation after ``dt`` s of constant excitation (``muscles.activation``)."""
-        from . import kernels
-
         shape, params, (a, u) = self._broadcast(activation, excitation)
         new = np.empty(a.size)
         kernels.activation_step_many(params, a, u, float(dt), new)
@@ -246,8 +203,6 @@ class MuscleModel(abc.ABC):
 
     def activation_derivative(self, activation: ArrayLike, excitation: ArrayLike) -> np.ndarray:
         """da/dt (1/s)."""
-        from . import kernels
-
         shape, params, (a, u) = self._broadcast(activation, excitation)
         new = np.empty(a.size)
         kernels.activation_derivative_many(params, a, u, new)

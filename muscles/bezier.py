@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._jit import kernel
+from muscles.jit import kernel
 
 EPS = 2.220446049250313e-16
 SQRT_EPS = math.sqrt(EPS)

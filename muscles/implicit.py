@@ -10,7 +10,7 @@ from typing import Callable
 
 import numpy as np
 
-from ._jit import kernel
+from muscles.jit import kernel
 from .properties import P_OPTIMAL_FIBER_LENGTH
 
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from . import millard2012, thelen2003
-from ._jit import kernel
+from muscles.jit import kernel
 from .activation import activation_derivative, activation_step
 
 KIND_THELEN = 1

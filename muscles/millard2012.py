@@ -41,12 +41,11 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from . import bezier
-from ._jit import kernel
+from muscles.jit import kernel
 from .activation import clamp_activation
 from .implicit import make_backward_euler_fiber_step
-from .base import (
+from .outputs import (
     N_OUT,
-    MuscleModel,
     O_ACTIVE_FIBER_FORCE,
     O_FAL,
     O_FIBER_LENGTH,
@@ -58,7 +57,6 @@ from .base import (
     O_PENNATION,
     O_TENDON_FORCE,
     O_TENDON_LENGTH,
-    register_muscle_model,
 )
 from .bezier import (
     curve_derivative,
@@ -855,49 +853,7 @@ def equilibrium(p: np.ndarray, a: float, lmt: float, vmt: float) -> float:
     return math.nan
 
 
-# --------------------------------------------------------------------------- model
-@register_muscle_model
-class Millard2012EquilibriumMuscle(MuscleModel):
-    """OpenSim's Millard2012EquilibriumMuscle: Bezier curves, damped fiber, elastic tendon."""
-
-    name: ClassVar[str] = "millard"
-    description: ClassVar[str] = (
-        "Millard 2012 equilibrium muscle as in OpenSim (Bezier curves, fiber damping, pennation)"
-    )
-    kind: ClassVar[int] = 2
-    properties_type: ClassVar[type[MuscleProperties]] = Millard2012Properties
-
-    @classmethod
-    def pack(cls, props: MuscleProperties) -> list[float]:
-        if not isinstance(props, Millard2012Properties):
-            raise TypeError(f"muscle {props.name!r}: Millard2012EquilibriumMuscle needs Millard2012Properties")
-        height, max_sin, pennation_min, pennation_min_at = pennation_constants(
-            props.optimal_fiber_length, props.pennation_angle_at_optimal, props.maximum_pennation_angle
-        )
-        row = props.common_row() + [
-            props.fiber_damping_in_use,
-            1.0 if props.use_fiber_damping else 0.0,
-            1.0 if props.ignore_tendon_compliance else 0.0,
-            props.maximum_pennation_angle,
-            height,
-            max_sin,
-            pennation_min,
-            pennation_min_at,
-            props.minimum_fiber_length(),
-        ]
-        for curve in props.curves():
-            row.extend(curve.packed.tolist())
-        if len(row) != N_MILLARD:  # the factory's segment counts are fixed
-            raise AssertionError(f"muscle {props.name!r}: packed {len(row)} slots, expected {N_MILLARD}")
-        return row
-
-    def curves(self) -> tuple[MillardCurves, ...]:
-        """The curves of each muscle (first batch instance), as OpenSim builds them."""
-        return tuple(p.curves() for p in self.properties[0])  # type: ignore[attr-defined]
-
-
 __all__ = [
-    "Millard2012EquilibriumMuscle",
     "Millard2012Properties",
     "MillardCurves",
     "damped_norm_fiber_velocity",

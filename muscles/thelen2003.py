@@ -29,15 +29,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
-from ._jit import kernel
+from muscles.jit import kernel
 from .activation import clamp_activation
 from .implicit import make_backward_euler_fiber_step
-from .base import (
-    MuscleModel,
+from .outputs import (
     O_ACTIVE_FIBER_FORCE,
     O_FAL,
     O_FIBER_LENGTH,
@@ -49,9 +47,8 @@ from .base import (
     O_PENNATION,
     O_TENDON_FORCE,
     O_TENDON_LENGTH,
-    register_muscle_model,
 )
-from .pennation import pennation_angle, pennation_constants
+from .pennation import pennation_angle
 from .properties import (
     N_COMMON,
     P_MAX_CONTRACTION_VELOCITY,
@@ -256,7 +253,7 @@ def force_velocity_inverse(p: np.ndarray, a: float, fal: float, dlce_norm: float
 
 # --------------------------------------------------------------------------- state
 @kernel
-def _pennation(p: np.ndarray, lce: float) -> float:
+def fiber_pennation(p: np.ndarray, lce: float) -> float:
     return pennation_angle(
         lce, p[P_PENNATION_ANGLE_AT_OPTIMAL], p[T_HEIGHT], p[T_MAX_SIN], p[T_MAX_PENNATION],
         p[T_MIN_FIBER_LENGTH],
@@ -273,7 +270,7 @@ def fiber_velocity(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float) -
     lopt = p[P_OPTIMAL_FIBER_LENGTH]
     lmin = p[T_MIN_FIBER_LENGTH]
     lce = max(lf, lmin)
-    phi = _pennation(p, lce)
+    phi = fiber_pennation(p, lce)
     cosphi = math.cos(phi)
     tl = lmt - lce * cosphi
     fse = tendon_force_length(p, tl / p[P_TENDON_SLACK_LENGTH])
@@ -290,7 +287,7 @@ def fiber_velocity(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float) -
 def tendon_force(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float) -> float:
     """Tendon force (N) at fiber length ``lf`` and MTU length ``lmt``."""
     lce = max(lf, p[T_MIN_FIBER_LENGTH])
-    cosphi = math.cos(_pennation(p, lce))
+    cosphi = math.cos(fiber_pennation(p, lce))
     tl = lmt - lce * cosphi
     return tendon_force_length(p, tl / p[P_TENDON_SLACK_LENGTH]) * p[P_MAX_ISOMETRIC_FORCE]
 
@@ -301,7 +298,7 @@ def evaluate(p: np.ndarray, a: float, lf: float, lmt: float, vmt: float, out: np
     lopt = p[P_OPTIMAL_FIBER_LENGTH]
     fiso = p[P_MAX_ISOMETRIC_FORCE]
     lce = max(lf, p[T_MIN_FIBER_LENGTH])
-    phi = _pennation(p, lce)
+    phi = fiber_pennation(p, lce)
     cosphi = math.cos(phi)
     tl = lmt - lce * cosphi
     fse = tendon_force_length(p, tl / p[P_TENDON_SLACK_LENGTH])
@@ -428,7 +425,7 @@ def equilibrium(p: np.ndarray, a: float, lmt: float, vmt: float) -> float:
     fm = 0.0
 
     # positionFunc, multipliersFunc
-    phi = _pennation(p, lce)
+    phi = fiber_pennation(p, lce)
     cosphi = math.cos(phi)
     tl = lmt - lce * cosphi
     lce_n = lce / ofl
@@ -463,7 +460,7 @@ def equilibrium(p: np.ndarray, a: float, lmt: float, vmt: float) -> float:
                 hstep = 0.0
             if lce < lmin:
                 lce = lmin
-            phi = _pennation(p, lce)
+            phi = fiber_pennation(p, lce)
             cosphi = math.cos(phi)
             tl = lmt - lce * cosphi
             lce_n = lce / ofl
@@ -490,39 +487,3 @@ def equilibrium(p: np.ndarray, a: float, lmt: float, vmt: float) -> float:
     return math.nan
 
 
-@register_muscle_model
-class Thelen2003Muscle(MuscleModel):
-    """OpenSim's Thelen2003Muscle: elastic tendon, fixed-width pennation, Thelen f-v."""
-
-    name: ClassVar[str] = "thelen"
-    description: ClassVar[str] = "Thelen 2003 Hill-type muscle as in OpenSim (elastic tendon, pennation)"
-    kind: ClassVar[int] = 1
-    properties_type: ClassVar[type[MuscleProperties]] = Thelen2003Properties
-
-    @classmethod
-    def pack(cls, props: MuscleProperties) -> list[float]:
-        if not isinstance(props, Thelen2003Properties):
-            raise TypeError(f"muscle {props.name!r}: Thelen2003Muscle needs Thelen2003Properties")
-        height, max_sin, lmin, lmin_at = pennation_constants(
-            props.optimal_fiber_length, props.pennation_angle_at_optimal, props.maximum_pennation_angle
-        )
-        e0 = props.fmax_tendon_strain
-        t1 = math.exp(3.0)
-        e_toe = 99.0 * e0 * t1 / (166.0 * t1 - 67.0)
-        k_lin = 0.67 / (e0 - e_toe)
-        return props.common_row() + [
-            props.fmax_tendon_strain,
-            props.fmax_muscle_strain,
-            props.kshape_active,
-            props.kshape_passive,
-            props.af,
-            props.flen,
-            props.fv_linear_extrap_threshold,
-            props.maximum_pennation_angle,
-            height,
-            max_sin,
-            lmin,
-            lmin_at,
-            e_toe,
-            k_lin,
-        ]

@@ -57,11 +57,12 @@ def record(result: Any, key: str, out: dict[str, Any]) -> None:
 def snapshot(only: list[str]) -> dict[str, Any]:
     import yaml
 
-    try:
-        from fes_bench.config import load_protocol
-        from fes_bench.runner import run_protocol
-    except ImportError:  # after the layered layout: the public API
-        from fes_bench import load_protocol, run_protocol  # type: ignore[no-redef]
+    try:  # the public API (the layered layout)
+        from fes_bench import load_protocol, run_protocol
+        load_protocol.__name__  # noqa: B018  (resolves the lazy name)
+    except (ImportError, AttributeError):  # the flat layout before it
+        from fes_bench.config import load_protocol  # type: ignore[no-redef]
+        from fes_bench.runner import run_protocol  # type: ignore[no-redef]
 
     out: dict[str, Any] = {}
     for path in sorted((REPO / "protocols").rglob("*.yaml")):

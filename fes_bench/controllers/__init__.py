@@ -1,6 +1,6 @@
 """Controllers: the registry and the built-in ones (importing this registers them)."""
 
-from .base import (
+from fes_bench.controllers.base import (
     CONTROLLERS,
     Controller,
     ControllerContext,
@@ -8,6 +8,6 @@ from .base import (
     ReferenceSample,
     register_controller,
 )
-from . import asmc, cmc, none, open_loop, pid, predictor  # noqa: F401  (registration)
+from fes_bench.controllers import asmc, cmc, none, open_loop, pid, predictor  # noqa: F401  (registration)
 
 __all__ = ["CONTROLLERS", "Controller", "ControllerContext", "Observation", "ReferenceSample", "register_controller"]

@@ -78,24 +78,25 @@ reduced_drift_and_gain``), and the GRG distributes that one moment.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar, Mapping, Sequence
+from typing import Any, Callable, ClassVar, Literal, Mapping, Sequence, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from muscles import Thelen2003Properties
-from muscles._jit import kernel
+from muscles.jit import kernel
 
-from .backstepping import (
+from fes_bench.controllers.backstepping import (
     BacksteppingLaw,
     BacksteppingState,
     backstepping_kernel,
     fiber_length_from_force,
     isometric_force_range,
 )
-from .base import (
+from fes_bench.controllers.base import (
     OBSERVES_FULL_STATE,
     Controller,
     ControllerContext,
@@ -103,8 +104,9 @@ from .base import (
     ReferenceSample,
     register_controller,
 )
-from .grg import DIRECTIONS, STATUS_INFEASIBLE, STATUS_NAMES, ForceDistribution, grg_kernel, solve_small
-from .two_link import TABLE_2_1_NOMINAL, TABLE_2_1_PHYSICAL, TwoLinkParameters, _reduced_drift_and_gain
+from fes_bench.controllers.grg import DIRECTIONS, STATUS_INFEASIBLE, STATUS_NAMES, ForceDistribution, grg_kernel, solve_small
+from fes_bench.protocol.schema import to_plain
+from fes_bench.controllers.two_link import TABLE_2_1_NOMINAL, TABLE_2_1_PHYSICAL, TwoLinkParameters, _reduced_drift_and_gain
 
 DEG = math.pi / 180.0
 #: Where the chain's nominal muscles take their fiber lengths from: the measured fiber
@@ -530,6 +532,114 @@ _ARM26_ELBOW = "r_elbow_flex"
 MomentArmFunction = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
+#: A per-joint gain: one number for every joint, a list in ``controller.joints`` order, or
+#: ``{joint: value}``; ``None`` (the default) takes the controller's own default.
+PerJoint = Union[float, tuple[float, ...], Mapping[str, float], None]
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """A nominal two-link arm: Table 2.1's ``base`` with any ``TwoLinkParameters`` field replaced
+    (kg, kg m^2, m, m/s^2; ``None`` keeps the base's value)."""
+
+    base: Literal["nominal", "physical"] = "nominal"
+    forearm_mass: float | None = None
+    forearm_inertia: float | None = None
+    forearm_com_distance: float | None = None
+    upper_arm_mass: float | None = None
+    upper_arm_inertia: float | None = None
+    upper_arm_length: float | None = None
+    upper_arm_com_distance: float | None = None
+    gravity: float | None = None
+
+
+@dataclass(frozen=True)
+class AsmcTorqueParams:
+    """Parameters of the ASMC layer (eq. 2.17), both controllers.
+
+    Per joint (``PerJoint``; ``None``: the controller's default, section 2.2.3 for
+    ``asmc_torque``, section 2.5 for ``asmc``): ``c`` (1/s, the sliding surface s = e' + C e),
+    ``p_alpha``, ``p_beta`` (adaptation gains), ``error_boundary`` (rad, eps; default 1 deg),
+    ``k_max`` (rad/s^2; default C eps / dt), ``k_initial``, ``disturbance_bandwidth`` (1/s,
+    default 0: off), ``disturbance_max`` (rad/s^2), ``reaching_rate`` (1/s, default 0: off),
+    ``reaching_max`` (rad/s^2, default inf). ``big_k_max`` and ``big_k_initial`` (a number or
+    2x2, model order shoulder/elbow); ``dead_zone``; ``arm``: Table 2.1's ``nominal`` or
+    ``physical`` arm, or an ``ArmParams`` mapping; the two joints' names.
+    """
+
+    shoulder_joint: str = "r_shoulder_elev"
+    elbow_joint: str = "r_elbow_flex"
+    arm: Union[Literal["nominal", "physical"], ArmParams] = "nominal"
+    c: PerJoint = None
+    p_alpha: PerJoint = None
+    p_beta: PerJoint = None
+    error_boundary: PerJoint = None
+    k_max: PerJoint = None
+    k_initial: PerJoint = None
+    disturbance_bandwidth: PerJoint = None
+    disturbance_max: PerJoint = None
+    reaching_rate: PerJoint = None
+    reaching_max: PerJoint = None
+    big_k_max: float = 0.5
+    big_k_initial: Union[float, tuple[tuple[float, ...], ...]] = 0.0
+    dead_zone: bool = True
+
+
+@dataclass(frozen=True)
+class GrgParams:
+    """``ForceDistribution.create`` arguments (``None``: its default; ``f_min`` 0 and ``f_max``
+    the muscles' isometric forces, N) and ``force_bounds``: ``isometric`` (the bounds follow the
+    muscles' isometric force range at the state) or ``constant`` (f_min, f_max as given)."""
+
+    w1: Union[float, tuple[float, ...], tuple[tuple[float, ...], ...], None] = None
+    w2: Union[float, tuple[float, ...], tuple[tuple[float, ...], ...], None] = None
+    f_min: tuple[float, ...] | None = None
+    f_max: tuple[float, ...] | None = None
+    force_tolerance: float | None = None
+    max_iterations: int | None = None
+    direction: str | None = None
+    force_bounds: Literal["isometric", "constant"] = "isometric"
+
+
+@dataclass(frozen=True)
+class BacksteppingParams:
+    """``BacksteppingLaw.create`` arguments (``None``: its default): level-2 gain and boundary
+    on the fiber length (1/s, m), level-3 gain and boundary on the activation (1/s, 1), each a
+    number or one per muscle, and ``cross_coupling`` (>= 0)."""
+
+    fiber_length_gain: float | tuple[float, ...] | None = None
+    fiber_length_boundary: float | tuple[float, ...] | None = None
+    activation_gain: float | tuple[float, ...] | None = None
+    activation_boundary: float | tuple[float, ...] | None = None
+    cross_coupling: float | None = None
+
+
+@dataclass(frozen=True)
+class AsmcParams(AsmcTorqueParams):
+    """``AsmcTorqueParams`` plus the chain's: ``grg``, ``backstepping``, ``anti_windup`` (hold
+    the gains on infeasible GRG samples), ``nominal_muscle_model`` (``thelen``; default: the
+    plant's) and ``fiber_state`` (``FIBER_STATES``)."""
+
+    grg: GrgParams = GrgParams()
+    backstepping: BacksteppingParams = BacksteppingParams()
+    anti_windup: bool = True
+    nominal_muscle_model: str | None = None
+    fiber_state: Literal["measured", "tendon_force"] = "measured"
+
+
+def _given(params: Any) -> dict[str, Any]:
+    """The parameters that were given, as plain data (a ``Params`` dataclass or a mapping, such
+    as a resolved protocol's), without the ``None`` entries at every level: ``None`` means "the
+    default"."""
+
+    def prune(x: Any) -> Any:
+        if isinstance(x, Mapping):
+            return {k: prune(v) for k, v in x.items() if v is not None}
+        return x
+
+    return prune(to_plain(params) if dataclasses.is_dataclass(params) else dict(params))
+
+
 def _check_keys(name: str, params: Mapping[str, Any], allowed: Sequence[str]) -> None:
     unknown = sorted(set(params) - set(allowed))
     if unknown:
@@ -746,7 +856,10 @@ class AsmcTorqueController(_TwoLinkAsmc):
     description: ClassVar[str] = "Adaptive sliding-mode control (dissertation eq. 2.17), joint torques in N m"
     command_kinds: ClassVar[tuple[str, ...]] = ("joint",)
 
-    def __init__(self, params: Mapping[str, Any], context: ControllerContext):
+    Params = AsmcTorqueParams
+
+    def __init__(self, params: AsmcTorqueParams | Mapping[str, Any], context: ControllerContext):
+        params = _given(params)
         _check_keys(self.name, params, self._ASMC_KEYS)
         super().__init__(params, context)
 
@@ -804,7 +917,10 @@ class AsmcController(_TwoLinkAsmc):
     command_kinds: ClassVar[tuple[str, ...]] = ("muscle",)
     _DEFAULTS: ClassVar[Mapping[str, Any]] = {"c": (11.0, 3.0), "p_alpha": 2.0, "p_beta": 50.0}
 
-    def __init__(self, params: Mapping[str, Any], context: ControllerContext):
+    Params = AsmcParams
+
+    def __init__(self, params: AsmcParams | Mapping[str, Any], context: ControllerContext):
+        params = _given(params)
         _check_keys(self.name, params, self._ASMC_KEYS + ("grg", "backstepping", "anti_windup", "nominal_muscle_model",
                                                          "fiber_state"))
         super().__init__(params, context)

@@ -58,7 +58,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from muscles import Thelen2003Muscle, Thelen2003Properties
-from muscles._jit import kernel
+from muscles.jit import kernel
 from muscles.activation import excitation_for_activation_rate
 from muscles.properties import (
     P_MAX_CONTRACTION_VELOCITY,
@@ -76,7 +76,7 @@ from muscles.thelen2003 import (
     T_K_LIN,
     T_MIN_FIBER_LENGTH,
     T_MIN_FIBER_LENGTH_AT,
-    _pennation,
+    fiber_pennation,
     active_force_length,
     normalized_fiber_velocity,
     passive_force_length,
@@ -130,7 +130,7 @@ def desired_fiber_length(p: np.ndarray, force: float, lmt: float) -> tuple[float
 @kernel
 def _tendon_force_at(p: np.ndarray, lf: float, lmt: float) -> float:
     lce = max(lf, p[T_MIN_FIBER_LENGTH])
-    tl = lmt - lce * math.cos(_pennation(p, lce))
+    tl = lmt - lce * math.cos(fiber_pennation(p, lce))
     return tendon_force_length(p, tl / p[P_TENDON_SLACK_LENGTH]) * p[P_MAX_ISOMETRIC_FORCE]
 
 
@@ -150,7 +150,7 @@ def _force_balance(p: np.ndarray, lf: float, lmt: float) -> tuple[float, float]:
     """(f_al, a f_al f_v = f_se/cos(alpha) - f_pe) at a fiber and MTU length."""
     lopt = p[P_OPTIMAL_FIBER_LENGTH]
     lce = max(lf, p[T_MIN_FIBER_LENGTH])
-    cosphi = math.cos(_pennation(p, lce))
+    cosphi = math.cos(fiber_pennation(p, lce))
     fse = tendon_force_length(p, (lmt - lce * cosphi) / p[P_TENDON_SLACK_LENGTH])
     return active_force_length(p, lce / lopt), fse / cosphi - passive_force_length(p, lce / lopt)
 
@@ -286,7 +286,7 @@ def isometric_force_range(params: np.ndarray, lf: np.ndarray, lo: np.ndarray, hi
         p = params[i]
         lopt = p[P_OPTIMAL_FIBER_LENGTH]
         lce = max(lf[i], p[T_MIN_FIBER_LENGTH])
-        cosphi = math.cos(_pennation(p, lce))
+        cosphi = math.cos(fiber_pennation(p, lce))
         fal = active_force_length(p, lce / lopt)
         fpe = passive_force_length(p, lce / lopt)
         f0 = p[P_MAX_ISOMETRIC_FORCE] * cosphi

@@ -17,7 +17,7 @@ from typing import Any, Callable, ClassVar, Mapping, NamedTuple
 
 import numpy as np
 
-from ..registry import Registry
+from fes_bench.registry import Registry
 
 #: Output-feedback controllers see only the measured angles of their joints.
 OBSERVES_JOINT_ANGLE = "joint_angle"
@@ -91,6 +91,22 @@ class Controller(abc.ABC):
     #: Optional dataclass of the parameters; when set, the protocol's ``controller.params``
     #: is validated and converted to it (defaults filled) before the controller is built.
     Params: ClassVar[type | None] = None
+    #: Whether the protocol must give a reference for at least one controlled joint.
+    needs_reference: ClassVar[bool] = True
+
+    @classmethod
+    def validate_params(cls, params: Mapping[str, Any], sample_time: float, joints: tuple[str, ...]) -> list[str]:
+        """Problems with ``params`` that need the sample time (s) or the controlled joints.
+
+        Checked at ``validate`` after ``Params`` (if any) accepted the keys and types; an empty
+        list means the controller can be built. The default finds none.
+        """
+        return []
+
+    def precompute(self, t: np.ndarray) -> np.ndarray | None:
+        """The whole command trajectory (len(t), n_commands) on the time grid ``t`` (s), for a
+        controller that does not depend on the measurements (open loop); ``None`` otherwise."""
+        return None
 
     def __init__(self, params: Any, context: ControllerContext):
         self.params = params if self.Params is not None else dict(params)
@@ -131,7 +147,7 @@ class Controller(abc.ABC):
 
         ``None`` (the default): the runner calls ``compute`` every period. Called after the
         first ``compute``; every later period must then be exactly what the kernel does. The
-        runner uses it only when ``fes_bench.compiled_loops`` has a loop for the kernel.
+        runner uses it only when ``fes_bench.run.compiled_loops`` has a loop for the kernel.
         """
         return None
 
@@ -158,7 +174,7 @@ class CompiledStep(NamedTuple):
     finish: Callable[[float], None]
 
 
-CONTROLLERS: Registry[type[Controller]] = Registry("controller")
+CONTROLLERS: Registry[type[Controller]] = Registry("controller", entry_points="fes_bench.controllers")
 
 
 def register_controller(cls: type[Controller]) -> type[Controller]:

@@ -55,10 +55,10 @@ import numba
 import numpy as np
 
 from muscles import kernels as mk
-from muscles._jit import invalidate_stale_caches
+from muscles.jit import invalidate_stale_caches
 from muscles.activation import activation_step
 
-from .base import (
+from fes_bench.controllers.base import (
     OBSERVES_FULL_STATE,
     Controller,
     ControllerContext,
@@ -456,7 +456,7 @@ class CMCModel:
     def __init__(self, context: ControllerContext, params: CMCParams, window_steps: int):
         from arm_models.arm26 import ARM26_JOINTS, Arm26Spec, MomentArms, compile_arm
 
-        from ..plant import muscle_model
+        from fes_bench.plant.build import muscle_model
 
         spec = context.nominal
         if not isinstance(spec, Arm26Spec):

@@ -48,9 +48,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from muscles._jit import kernel
+from muscles.jit import kernel
 
-from .linalg import solve_in_place
+from fes_bench.controllers.linalg import solve_in_place
 
 STATUS_OPTIMAL = 0
 STATUS_STEP_TOLERANCE = 1

@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
-from .base import Controller, Observation, ReferenceSample, register_controller
+from fes_bench.controllers.base import Controller, Observation, ReferenceSample, register_controller
+
+
+@dataclass(frozen=True)
+class NoParams:
+    """``none`` takes no parameters (any key is refused)."""
 
 
 @register_controller
@@ -15,6 +21,7 @@ class NoFES(Controller):
     description: ClassVar[str] = "no stimulation (zero FES excitation)"
     command_kinds: ClassVar[tuple[str, ...]] = ("muscle",)
     needs_reference: ClassVar[bool] = False
+    Params = NoParams
 
     def compute(self, obs: Observation, ref: ReferenceSample) -> np.ndarray:
         return np.zeros(len(self.context.muscles))

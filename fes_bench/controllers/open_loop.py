@@ -7,9 +7,9 @@ from typing import ClassVar, Mapping
 
 import numpy as np
 
-from ..config import _empty
-from ..signals import SignalNode
-from .base import Controller, ControllerContext, Observation, ReferenceSample, register_controller
+from fes_bench.protocol.schema import empty_mapping
+from fes_bench.protocol.signals import SignalNode
+from fes_bench.controllers.base import Controller, ControllerContext, Observation, ReferenceSample, register_controller
 
 
 @dataclass(frozen=True)
@@ -17,13 +17,13 @@ class OpenLoopParams:
     """``excitations``: per muscle a signal of time in excitation units (e.g.
     ``{sine: {offset: 0.3, amplitude: 0.2, frequency_hz: 0.5}}``); unlisted muscles get 0."""
 
-    excitations: Mapping[str, SignalNode] = field(default_factory=_empty)
+    excitations: Mapping[str, SignalNode] = field(default_factory=empty_mapping)
 
     def validate(self) -> list[tuple[str, str]]:
-        from ..config import ARM_MUSCLES
+        from arm_models.arm26 import ARM26_MUSCLES
 
-        return [(f"excitations.{m}", f"unknown muscle; muscles: {', '.join(ARM_MUSCLES)}")
-                for m in self.excitations if m not in ARM_MUSCLES]
+        return [(f"excitations.{m}", f"unknown muscle; muscles: {', '.join(ARM26_MUSCLES)}")
+                for m in self.excitations if m not in ARM26_MUSCLES]
 
 
 @register_controller

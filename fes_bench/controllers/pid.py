@@ -14,7 +14,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .base import Controller, ControllerContext, Observation, ReferenceSample, register_controller
+from fes_bench.controllers.base import Controller, ControllerContext, Observation, ReferenceSample, register_controller
 
 
 @dataclass(frozen=True)

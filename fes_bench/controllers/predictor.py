@@ -61,15 +61,16 @@ controller with a continuous-time stiff-solver solution.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping, NamedTuple, Sequence
+from typing import Any, Mapping, NamedTuple, Sequence, Union
 
 import numba
 import numpy as np
 
-from .base import (
+from fes_bench.controllers.base import (
     OBSERVES_JOINT_ANGLE,
     CompiledStep,
     Controller,
@@ -78,8 +79,8 @@ from .base import (
     ReferenceSample,
     register_controller,
 )
-from .linalg import solve_in_place
-from .lti import companion, discretize_hold, monic_polynomial
+from fes_bench.controllers.linalg import solve_in_place
+from fes_bench.controllers.lti import companion, discretize_hold, monic_polynomial
 
 # --------------------------------------------------------------------------------------
 # Parameters
@@ -110,6 +111,68 @@ DEFAULTS: Mapping[str, Any] = {
     "prefilter": None,  # denominator of a unit-DC-gain reference pre-filter, e.g. [1, 2, 1]
     "substeps": 10,
 }
+
+Vector = tuple[float, ...]
+#: One value for every output (input), or one per output.
+PerOutput = Union[float, Vector]
+#: One row for every output, or one row per output.
+Rows = Union[Vector, tuple[Vector, ...]]
+
+
+@dataclass(frozen=True)
+class PredictorParams:
+    """The ``predictor`` controller's parameters (keys and defaults of ``DEFAULTS``; section 5.9).
+
+    Types only: ``PredictorDesign.from_params`` checks the values (Hurwitz polynomials, bounds
+    containing the initial values, relative degree >= 2) when the sample time and the number
+    of outputs are known (``validate_params``). Polynomials are coefficients in descending
+    powers of s; ``h0`` has no default (section 5.9 does not print it).
+    """
+
+    filter_polynomial: Vector = tuple(DEFAULTS["filter_polynomial"])
+    control_polynomial: Vector = tuple(DEFAULTS["control_polynomial"])
+    k_p: float = DEFAULTS["k_p"]
+    gamma: float = DEFAULTS["gamma"]
+    h0: PerOutput | None = None
+    k_c: PerOutput = DEFAULTS["k_c"]
+    k_max: float | None = None
+    rho_dot_time_constant: float = DEFAULTS["rho_dot_time_constant"]
+    p_matrix: tuple[Vector, ...] | None = None
+    alpha_min: Rows = tuple(DEFAULTS["alpha_min"])
+    alpha_max: Rows = tuple(DEFAULTS["alpha_max"])
+    alpha_0: Rows = tuple(DEFAULTS["alpha_0"])
+    beta_min: Rows | None = tuple(DEFAULTS["beta_min"])
+    beta_max: Rows | None = tuple(DEFAULTS["beta_max"])
+    beta_0: Rows | None = tuple(DEFAULTS["beta_0"])
+    sigma_min: PerOutput = DEFAULTS["sigma_min"]
+    sigma_max: PerOutput = DEFAULTS["sigma_max"]
+    sigma_0: PerOutput = DEFAULTS["sigma_0"]
+    u_max: PerOutput = DEFAULTS["u_max"]
+    prefilter: Vector | None = None
+    substeps: int = DEFAULTS["substeps"]
+
+
+@dataclass(frozen=True)
+class PredictorMimoParams(PredictorParams):
+    """``predictor_mimo``: as ``PredictorParams``, but the ``beta`` bounds and initial values
+    (one row of ``n m`` per output, with the decoupling) have no default."""
+
+    beta_min: Rows | None = None
+    beta_max: Rows | None = None
+    beta_0: Rows | None = None
+
+
+def params_mapping(params: Any) -> dict[str, Any]:
+    """A ``PredictorParams`` as the plain mapping ``PredictorDesign.from_params`` takes (a mapping
+    is passed through)."""
+    if dataclasses.is_dataclass(params):
+        return {f.name: _plain(getattr(params, f.name)) for f in dataclasses.fields(params)}
+    return dict(params)
+
+
+def _plain(x: Any) -> Any:
+    return [_plain(v) for v in x] if isinstance(x, tuple) else x
+
 
 #: Keys without a default for several outputs (the SISO bounds above do not decouple).
 _MIMO_REQUIRED = ("beta_min", "beta_max", "beta_0")
@@ -512,7 +575,7 @@ def _jsonable(value: Any) -> Any:
 
 
 def _pack_blob(d: PredictorDesign, dt: float) -> np.ndarray:
-    """Scalars, then matrices in the order ``_predictor_kernel`` unpacks them."""
+    """Scalars, then matrices in the order ``predictor_kernel`` unpacks them."""
     h = dt / d.substeps
     ad_f, g0_f, g1_f = discretize_hold(d.a_f, d.b_f, h)
     tau = d.rho_dot_time_constant
@@ -738,7 +801,7 @@ def _advance(
     if dt < 0.0 or not math.isfinite(dt):
         raise ValueError(f"predictor: dt must be >= 0, got {dt}")
     blob = design.blob_for(design.sample_time if dt == 0.0 else dt)
-    _predictor_kernel(
+    predictor_kernel(
         z,
         np.asarray(y_measured, dtype=np.float64),
         np.asarray(u_applied, dtype=np.float64),
@@ -796,7 +859,7 @@ def _regressor(
 
 
 @numba.njit(cache=True, nogil=True)
-def _predictor_kernel(
+def predictor_kernel(
     z: np.ndarray,
     y_new: np.ndarray,
     u_app: np.ndarray,
@@ -1168,6 +1231,7 @@ class _PredictorBase(Controller):
                 f"{self.name}: command_kind must be one of {self.command_kinds}, got {context.command_kind!r}"
             )
         self._check_joints(context.joints)
+        self.params = params_mapping(params)
         self.design = PredictorDesign.from_params(self.params, context.sample_time, len(context.joints), self.name)
         d = self.design
         self._blob = d.blob_for(d.sample_time)
@@ -1232,7 +1296,7 @@ class _PredictorBase(Controller):
             if len(d._blobs) > _MAX_BLOBS:
                 d._blobs.clear()
             blob = d.blob_for(dt)
-        _predictor_kernel(
+        predictor_kernel(
             z,
             np.asarray(obs.q, dtype=np.float64),
             np.asarray(obs.applied, dtype=np.float64),
@@ -1246,7 +1310,7 @@ class _PredictorBase(Controller):
         return z[d.layout.u_saturated].copy()
 
     def compiled_step(self) -> CompiledStep | None:
-        """``_predictor_kernel`` over the state vector, at the design's sample time."""
+        """``predictor_kernel`` over the state vector, at the design's sample time."""
         if self._z is None:
             return None
         sl = self.design.layout.u_saturated
@@ -1254,7 +1318,7 @@ class _PredictorBase(Controller):
         def finish(t: float) -> None:
             self._t = float(t)
 
-        return CompiledStep(_predictor_kernel, self._z, self.design.ints, self._blob, self._acc,
+        return CompiledStep(predictor_kernel, self._z, self.design.ints, self._blob, self._acc,
                             np.arange(sl.start, sl.stop, dtype=np.int64), self._internal_index, finish)
 
     @property
@@ -1300,6 +1364,7 @@ class PredictorController(_PredictorBase):
     """SISO adaptive predictor-based output feedback for one joint (ch. 5, section 5.9)."""
 
     name = "predictor"
+    Params = PredictorParams
     description = (
         "Adaptive predictor-based output feedback (dissertation ch. 5): measured joint angle and "
         "applied command only; one signed virtual command per joint"
@@ -1317,6 +1382,7 @@ class PredictorMimoController(_PredictorBase):
     """MIMO adaptive predictor-based output feedback, one command per joint (ch. 6.2)."""
 
     name = "predictor_mimo"
+    Params = PredictorMimoParams
     description = (
         "Adaptive predictor-based output feedback for several joints (dissertation 6.2): "
         "decoupling F(t) and W_ij filters, per-joint gains; one signed virtual command per joint"

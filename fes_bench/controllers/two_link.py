@@ -35,7 +35,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from muscles._jit import kernel
+from muscles.jit import kernel
 
 SHOULDER = 0
 ELBOW = 1

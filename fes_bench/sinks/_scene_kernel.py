@@ -11,7 +11,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..mujoco_ffi import mj_kinematics, mj_tendon
+from fes_bench.plant.mujoco_ffi import mj_kinematics, mj_tendon
 
 
 @numba.njit(cache=True, nogil=True)

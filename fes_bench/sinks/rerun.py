@@ -41,10 +41,10 @@ from scipy import signal
 
 from arm_models.arm26 import ARM26_JOINTS, CompiledArm, compile_model
 
-from ..config import Protocol, dump_protocol
-from ..runner import LiveRecord, RunObserver, RunResult
-from ._scene_kernel import scene_frames
-from .blueprint import COMPANION_COLOR, Camera, SeriesGroup, default_blueprint, signal_layout
+from fes_bench.protocol.spec import Protocol, dump_protocol
+from fes_bench.run.runner import LiveRecord, RunObserver, RunResult
+from fes_bench.sinks._scene_kernel import scene_frames
+from fes_bench.sinks.blueprint import COMPANION_COLOR, Camera, SeriesGroup, default_blueprint, signal_layout
 
 APPLICATION_ID = "fes-bench"
 TIMELINE = "time"
@@ -471,7 +471,7 @@ class RerunSink(RunObserver):
         if isinstance(arm, CompiledArm):
             spec, model = arm.spec, arm.model
         else:
-            from ..plant import arm_spec
+            from fes_bench.plant.build import arm_spec
 
             spec = arm_spec(protocol.model, protocol.model.initial_posture.radians())
             model = compile_model(spec)
@@ -498,9 +498,9 @@ class RerunSink(RunObserver):
         rec = self.rec
         for name, comp in result.companions.items():
             self._log_companion(name, comp)
-        from ..results import _json_safe
+        from fes_bench.run.results import json_safe
 
-        text = "```json\n" + json.dumps(_json_safe(result.metrics), indent=2) + "\n```\n"
+        text = "```json\n" + json.dumps(json_safe(result.metrics), indent=2) + "\n```\n"
         rec.log("run/metrics", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
         self.close()
 

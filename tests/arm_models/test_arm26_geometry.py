@@ -26,7 +26,7 @@ import pandas as pd
 import pytest
 
 from arm_models.arm26 import ARM26_MUSCLES, MomentArms, compile_arm, default_spec
-from fes_bench.geometry import CROSSING_PAIRS, compare_geometry, geometry_table, postures_from_table
+from fes_bench.plant.geometry import CROSSING_PAIRS, compare_geometry, geometry_table, postures_from_table
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 SHIPPED = DATA / "arm26_geometry_opensim.csv"

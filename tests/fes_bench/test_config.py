@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from fes_bench.cli import main
-from fes_bench.config import load_protocol
+from fes_bench.run.load import load_protocol
 
 GOOD = {
     "name": "pid_elbow",

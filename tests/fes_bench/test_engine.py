@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from fes_bench.config import protocol_from_tree
-from fes_bench.engine import DivergenceLimits, Engine, SimulationDiverged
-from fes_bench.plant import build_engine
-from fes_bench.runner import run_protocol
+from fes_bench.run.load import protocol_from_tree
+from fes_bench.plant.engine import DivergenceLimits, Engine, SimulationDiverged
+from fes_bench.plant.build import build_engine
+from fes_bench.run.protocol_run import run_protocol
 
 MUSCLES = ("TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA")
 
@@ -90,8 +90,8 @@ def test_nan_state_is_caught():
 def test_batch_engine_matches_single_runs():
     """Batch mode steps perturbed instances exactly as separate single runs would."""
     from arm_models.arm26 import compile_arm
-    from fes_bench.engine import BatchEngine
-    from fes_bench.plant import arm_spec, muscle_model
+    from fes_bench.plant.engine import BatchEngine
+    from fes_bench.plant.build import arm_spec, muscle_model
     from muscles import Thelen2003Muscle
 
     p = protocol_from_tree(_tree())

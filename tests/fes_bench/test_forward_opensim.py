@@ -19,9 +19,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from fes_bench.compare import to_fes_bench_names
-from fes_bench.config import load_protocol, protocol_from_tree
-from fes_bench.runner import run_protocol
+from fes_bench.analysis.compare import to_fes_bench_names
+from fes_bench.run.load import load_protocol, protocol_from_tree
+from fes_bench.run.protocol_run import run_protocol
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "tests" / "data"

@@ -1,4 +1,4 @@
-"""``fes_bench.geometry``: tables in OpenSim's reference layout, comparison and plot.
+"""``fes_bench.plant.geometry``: tables in OpenSim's reference layout, comparison and plot.
 
 Reference: ``tests/data/arm26_geometry_opensim.csv`` (OpenSim 4.6 ``Muscle.getLength`` /
 ``computeMomentArm`` on Arm26; see ``tests/data/README.md``) for the column layout and posture
@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from arm_models.arm26 import ARM26_MUSCLES, compile_arm, default_spec, mtu_geometry
-from fes_bench.geometry import (
+from fes_bench.plant.geometry import (
     CROSSING_PAIRS,
     GEOMETRY_COLUMNS,
     compare_geometry,

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fes_bench import metrics as M
+from fes_bench.analysis import metrics as M
 
 
 def test_error_block_of_a_sinusoid():

@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 
 from fes_bench.cli import main
-from fes_bench.config import load_protocol
-from fes_bench.results import write_run
-from fes_bench.runner import run_protocol
+from fes_bench.run.load import load_protocol
+from fes_bench.run.results import write_run
+from fes_bench.run.protocol_run import run_protocol
 
 ROOT = Path(__file__).resolve().parents[2]
 PROTOCOLS = sorted(p for p in (ROOT / "protocols").rglob("*.yaml") if not p.name.startswith("study_"))
@@ -115,7 +115,7 @@ def test_compiled_loop_in_chunks_for_observers_and_progress():
     """With a live observer or a progress callback the compiled loop runs in chunks: the rows an
     observer is told about only grow, every row it is told about is final (as recorded at the
     end), and the run is the one without observers, bit for bit."""
-    from fes_bench.runner import RunObserver
+    from fes_bench.run.runner import RunObserver
 
     protocol = load_protocol(ROOT / "protocols" / "predictor_elbow_sine.yaml", ["simulation.duration=1.0"])
     plain = run_protocol(protocol)

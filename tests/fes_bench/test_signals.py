@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from fes_bench.schema import Problems, convert
-from fes_bench.signals import SIGNALS, SignalNode
+from fes_bench.protocol.schema import Problems, convert
+from fes_bench.protocol.signals import SIGNALS, SignalNode
 
 
 def node(tree):
@@ -81,4 +81,4 @@ def test_csv_trajectory(tmp_path):
 
 def test_registry_lists_valid_names_on_a_miss():
     with pytest.raises(KeyError, match="valid: .*sine"):
-        SIGNALS.get("sinus")
+        SIGNALS["sinus"]

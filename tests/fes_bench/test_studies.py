@@ -24,10 +24,11 @@ import yaml
 
 from arm_models.arm26 import default_spec
 from fes_bench.cli import main
-from fes_bench.schema import ConfigError
-from fes_bench.studies import load_study, run_study
-from fes_bench.studies_exec import VOLATILE_COLUMNS, RunTask, flatten_metrics, run_task
-from fes_bench.studies_store import RunStore
+from fes_bench.errors import ConfigError
+from fes_bench.studies.run import run_study
+from fes_bench.studies.spec import load_study
+from fes_bench.studies.execute import VOLATILE_COLUMNS, RunTask, flatten_metrics, run_task
+from fes_bench.studies.store import RunStore
 
 BASE = {
     "name": "pid_elbow_short",
@@ -105,8 +106,8 @@ def test_dimensions_defaults_and_run_trees(tmp_path):
     assert a.tree["controller"]["params"]["kp"] == 3.0 and b.tree["controller"]["params"]["kp"] == 1.5
     assert len({t.seed for t in tasks}) == study.runs  # one seed per sample
     # the perturbation reaches the compiled model (spec overrides, compiled per run)
-    from fes_bench.config import protocol_from_tree
-    from fes_bench.plant import build_engine
+    from fes_bench.run.load import protocol_from_tree
+    from fes_bench.plant.build import build_engine
 
     engine, arm = build_engine(protocol_from_tree(dict(t.tree), "t", tmp_path))
     assert arm.spec.muscle_properties["BRA"]["max_isometric_force"] == muscles["BRA"]["max_isometric_force"]
@@ -305,8 +306,8 @@ def test_local_study_end_to_end_records_failures_and_summarises(local_run):
 
 
 def test_worst_run_protocol_replays_the_recorded_metrics(local_run, tmp_path):
-    from fes_bench.config import load_protocol
-    from fes_bench.runner import run_protocol
+    from fes_bench.run.load import load_protocol
+    from fes_bench.run.protocol_run import run_protocol
 
     study, outcome = local_run
     table = pd.read_parquet(outcome.folder / "runs.parquet").set_index("run_id")
@@ -329,7 +330,7 @@ def test_executors_give_identical_rows(local_run, tmp_path):
 
 
 def test_a_lost_worker_loses_only_its_runs_in_flight(local_run):
-    from fes_bench.studies_exec import LocalExecutor
+    from fes_bench.studies.execute import LocalExecutor
 
     study, outcome = local_run
     tasks = [t for t in study.tasks() if t.params["muscles.*.max_isometric_force"] == 700.0]
@@ -349,7 +350,7 @@ def test_a_lost_worker_loses_only_its_runs_in_flight(local_run):
 
 
 def test_rerunning_into_a_used_folder_needs_resume(local_run, capsys):
-    from fes_bench.studies_store import StudyMismatch
+    from fes_bench.studies.store import StudyMismatch
 
     study, outcome = local_run
     with pytest.raises(StudyMismatch, match="--resume"):
@@ -368,7 +369,7 @@ def test_rerunning_into_a_used_folder_needs_resume(local_run, capsys):
 
 
 def test_sobol_indices_of_a_linear_model(tmp_path):
-    from fes_bench.studies_summary import sobol_table, spearman_table
+    from fes_bench.studies.summary import sobol_table, spearman_table
 
     study = load_study(write_study(tmp_path, {
         **STUDY, "controllers": ["pid"],
@@ -453,7 +454,7 @@ def test_killed_study_resumes_losing_and_repeating_nothing(tmp_path):
 
 
 def test_interrupted_study_keeps_finished_runs_and_exits_130(tmp_path, monkeypatch, capsys):
-    import fes_bench.studies_exec as studies_exec
+    import fes_bench.studies.execute as studies_exec
 
     path = write_study(tmp_path / "in")
     out = tmp_path / "out"
@@ -479,7 +480,7 @@ def test_interrupted_study_keeps_finished_runs_and_exits_130(tmp_path, monkeypat
 
 
 def test_record_worst_writes_rerun_recordings(local_run, tmp_path):
-    from fes_bench.studies_summary import record_worst
+    from fes_bench.studies.summary import record_worst
 
     study, outcome = local_run
     lines = record_worst(study, outcome.table, tmp_path, 1)

@@ -1,6 +1,6 @@
 """Tremor generators and tremor metrics (tremor issue, bar 4).
 
-References: the drive definitions in fes_bench/tremor.py (and its sweep summary); Matsuoka K (2011) Analysis of a
+References: the drive definitions in fes_bench/drives/tremor.py (and the sweep summary of fes_bench/experiments/tremor_sweep.py); Matsuoka K (2011) Analysis of a
 neural oscillator, Biol Cybern 104:297-304 (frequency estimate); Welch PSD band power.
 """
 
@@ -9,10 +9,11 @@ import pandas as pd
 import pytest
 from scipy.signal import welch
 
-from fes_bench.metrics import band_power
-from fes_bench.schema import Problems, convert
-from fes_bench.tremor import (TREMOR_NODE, Matsuoka, OscillatoryDrive, TorqueTremor, last_frequency_above,
-                              sweep_summary)
+from fes_bench.analysis.metrics import band_power
+from fes_bench.protocol.schema import Problems, convert
+from fes_bench.drives.tremor import Matsuoka, OscillatoryDrive, TorqueTremor
+from fes_bench.experiments.tremor_sweep import last_frequency_above, sweep_summary
+from fes_bench.protocol.tremor import TREMOR_NODE
 
 MUSCLES = ("TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA")
 FS = 1000.0

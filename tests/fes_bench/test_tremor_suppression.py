@@ -3,7 +3,7 @@
 References: the bars of issue 6 (postural elbow, 5 Hz: 3-12 Hz band power of the elbow angle
 reduced >= 60 % against the no-FES twin, mean FES excitation <= 0.3 on every muscle, mean
 posture within 2 deg of 90 deg; kinetic elbow: reduction >= 50 %, voluntary trajectory RMS
-error <= 3 deg); metric definitions in docs/metrics.md (``fes_bench.tremor``), the no-FES twin
+error <= 3 deg); metric definitions in docs/metrics.md (``fes_bench.drives.tremor``), the no-FES twin
 simulated by the runner. The controller sees only the measured angle (1 kHz, 0.05 deg noise).
 
 Runs are shortened to 6 s (analysis window 1-6 s) and the patient's holding excitations are
@@ -24,9 +24,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fes_bench.config import load_protocol
-from fes_bench.metrics import band_power
-from fes_bench.runner import RunResult, run_protocol
+from fes_bench.run.load import load_protocol
+from fes_bench.analysis.metrics import band_power
+from fes_bench.run.runner import RunResult
+from fes_bench.run.protocol_run import run_protocol
 
 ROOT = Path(__file__).resolve().parents[2]
 ELBOW = "r_elbow_flex"

@@ -429,8 +429,8 @@ def test_import_and_equilibrium_without_numba(reference: pd.DataFrame) -> None:
                 return None
 
         sys.meta_path.insert(0, BlockNumba())
-        from muscles import Millard2012EquilibriumMuscle, Millard2012Properties, _jit
-        assert not _jit.HAVE_NUMBA and "numba" not in sys.modules
+        from muscles import Millard2012EquilibriumMuscle, Millard2012Properties, jit
+        assert not jit.HAVE_NUMBA and "numba" not in sys.modules
         p = Millard2012Properties(name="BRA", max_isometric_force={PROPS[5].max_isometric_force!r},
                                   optimal_fiber_length={PROPS[5].optimal_fiber_length!r},
                                   tendon_slack_length={PROPS[5].tendon_slack_length!r})

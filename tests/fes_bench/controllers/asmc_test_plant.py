@@ -4,7 +4,7 @@ The two-link arm of the dissertation's Table 2.1 ("physical" parameters) driven 
 Arm26 muscles: Arm26's MTU lengths and moment arms (``arm_models.arm26.MomentArms``),
 the plant's own ``Thelen2003Muscle`` with Arm26's properties, activation and fiber states
 advanced by the muscle package's step functions, the arm by semi-implicit Euler. It is a
-test fixture (the real plant is the MuJoCo Arm26 of ``fes_bench.engine``), good enough to
+test fixture (the real plant is the MuJoCo Arm26 of ``fes_bench.plant.engine``), good enough to
 check that the chain ASMC -> GRG -> backstepping closes the loop through real muscle
 dynamics.
 """

@@ -215,7 +215,7 @@ def test_disturbance_parameters_are_checked() -> None:
     with pytest.raises(ValueError, match="disturbance_bandwidth"):
         AsmcGains.create(2, c=4.0, p_alpha=2.0, p_beta=0.0, error_boundary=DEG, disturbance_bandwidth=-1.0)
     with pytest.raises(ValueError, match="disturbance_max"):
-        CONTROLLERS.get("asmc_torque")({"disturbance_max": [1.0, 2.0, 3.0]}, torque_context())
+        CONTROLLERS["asmc_torque"]({"disturbance_max": [1.0, 2.0, 3.0]}, torque_context())
     with pytest.raises(ValueError, match="reaching_rate"):
         AsmcGains.create(2, c=4.0, p_alpha=2.0, p_beta=0.0, error_boundary=DEG, reaching_rate=-5.0)
     with pytest.raises(ValueError, match="reaching_max"):
@@ -225,7 +225,7 @@ def test_disturbance_parameters_are_checked() -> None:
 # ----------------------------------------------------------------------------- bar 1
 def test_torque_arm_tracks_within_one_degree_after_1_5_s() -> None:
     """Section 2.2.3: physical arm, nominal controller, ZOH at 1 kHz, solve_ivp in between."""
-    controller = CONTROLLERS.get("asmc_torque")(
+    controller = CONTROLLERS["asmc_torque"](
         {"c": 7.0, "p_alpha": 100.0, "p_beta": 100.0, "error_boundary": DEG}, torque_context()
     )
     plant = two_link.TABLE_2_1_PHYSICAL
@@ -258,8 +258,8 @@ def test_torque_arm_tracks_within_one_degree_after_1_5_s() -> None:
 
 # ----------------------------------------------------------------------------- wrappers
 def test_registered_and_documented() -> None:
-    assert CONTROLLERS.get("asmc_torque") is AsmcTorqueController
-    assert CONTROLLERS.get("asmc") is AsmcController
+    assert CONTROLLERS["asmc_torque"] is AsmcTorqueController
+    assert CONTROLLERS["asmc"] is AsmcController
     assert AsmcController.observes == AsmcTorqueController.observes == OBSERVES_FULL_STATE
     assert AsmcTorqueController.command_kinds == ("joint",) and AsmcController.command_kinds == ("muscle",)
 

@@ -7,7 +7,7 @@ maximum error 1.5 deg with C = diag(3, 11), 0.9/1 deg with C = diag(4, 40) and a
 boundary); ``fes_bench.controllers.two_link`` for eq. 2.1; a linear program on the plant's own
 muscles (force bounds at minimum and full activation at the trajectory's MTU speeds, inertia
 and gravity from MuJoCo's inverse dynamics) for what the muscles can do, checked against
-``fes_bench.feasibility.StaticArm`` at rest. Figures measured on this machine are quoted next
+``fes_bench.plant.feasibility.StaticArm`` at rest. Figures measured on this machine are quoted next
 to each tolerance.
 """
 
@@ -22,16 +22,19 @@ import pytest
 from scipy import optimize
 
 from arm_models.arm26 import ARM26_JOINTS, ARM26_MUSCLES, MomentArms, default_spec
-from fes_bench.config import load_protocol, protocol_from_tree, read_yaml
+from fes_bench.protocol.spec import read_yaml
+from fes_bench.run.load import load_protocol, protocol_from_tree
 from fes_bench.controllers import two_link
-from fes_bench.controllers.asmc import AsmcController, AsmcTorqueController
+from fes_bench.protocol.schema import to_plain
+from fes_bench.controllers.asmc import AsmcController, AsmcParams, AsmcTorqueController
 from fes_bench.controllers.grg import STATUS_NAMES
 from fes_bench.controllers.backstepping import BacksteppingLaw, fiber_length_from_force
-from fes_bench.feasibility import StaticArm
-from fes_bench.plant import build_engine, muscle_model
-from fes_bench.runner import make_controller, reference_arrays, run_protocol
+from fes_bench.plant.feasibility import StaticArm
+from fes_bench.plant.build import build_engine, muscle_model
+from fes_bench.run.runner import make_controller, reference_arrays
+from fes_bench.run.protocol_run import run_protocol
 from muscles import Thelen2003Muscle, Thelen2003Properties
-from muscles.millard2012 import Millard2012EquilibriumMuscle
+from muscles import Millard2012EquilibriumMuscle
 
 PROTOCOLS = Path(__file__).resolve().parents[3] / "protocols"
 DEG = math.pi / 180.0
@@ -153,7 +156,7 @@ def _trajectory_margins(name: str, variant: str | None, muscle: str, step: float
 
 
 def test_margin_lp_at_rest_equals_static_arm() -> None:
-    # At zero speed and acceleration the LP is fes_bench.feasibility's static capacity.
+    # At zero speed and acceleration the LP is fes_bench.plant.feasibility's static capacity.
     p = protocol("asmc_arm26_tracking")
     engine, _ = build_engine(p)
     static = StaticArm(engine)
@@ -250,7 +253,9 @@ def test_tight_gains_with_the_text_law_lose_the_elbow() -> None:
     # the switching term k_hat + K_hat |u| that a 0.4 deg/s layer lets the muscle chain follow.
     p = protocol("asmc_arm26_tracking_tight", "text_law")
     params = p.controller.params
-    assert not {"reaching_rate", "disturbance_bandwidth", "fiber_state", "backstepping", "big_k_max"} & set(params)
+    additions = ("reaching_rate", "disturbance_bandwidth", "fiber_state", "backstepping", "big_k_max")
+    defaults = to_plain(AsmcParams())  # the resolved params spell every default out
+    assert {k: params[k] for k in additions} == {k: defaults[k] for k in additions}
     result = run_protocol(p)
     t, err = errors_deg(result)
     assert err[(t >= 3.0) & (t <= 8.0)].max(axis=0).tolist() <= [0.1, 0.1]

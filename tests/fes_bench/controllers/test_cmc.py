@@ -20,7 +20,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import linprog, lsq_linear, minimize
 
 from arm_models.arm26 import ARM26_JOINTS, ARM26_MUSCLES, compile_arm, default_spec
-from fes_bench.config import load_protocol
+from fes_bench.run.load import load_protocol
 from fes_bench.controllers import CONTROLLERS, ControllerContext
 from fes_bench.controllers.cmc import (
     CMCInfeasible,
@@ -32,9 +32,10 @@ from fes_bench.controllers.cmc import (
     window_forces,
     window_state,
 )
-from fes_bench.plant import build_engine
-from fes_bench.runner import make_controller, reference_arrays, run_protocol
-from fes_bench.signals import read_table
+from fes_bench.plant.build import build_engine
+from fes_bench.run.runner import make_controller, reference_arrays
+from fes_bench.run.protocol_run import run_protocol
+from fes_bench.protocol.signals import read_table
 
 ROOT = Path(__file__).resolve().parents[3]
 DATA = ROOT / "tests" / "data"
@@ -49,7 +50,7 @@ def _controller(**params: object):
         joints=ARM26_JOINTS, muscles=ARM26_MUSCLES, sample_time=WINDOW, nominal=default_spec(),
         muscle_model="thelen", extras={"timestep": STEP, "free_joints": ARM26_JOINTS, "locked_joints": {}},
     )
-    return CONTROLLERS.get("cmc")(CMCParams(**params), context)
+    return CONTROLLERS["cmc"](CMCParams(**params), context)
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@
 References: dissertation section 5.9 (elbow set-up, Figs. 5.14-5.17: |y - y_m| within 0.5 s,
 the 300 s run's mean/std of |y_m - y| = 1.81/2.48 deg, the Millard plant without retuning),
 Fig. 5.18 (predictor against the chapter-2 ASMC), section 6.2 (MIMO law); the bars of issue 5.
-Physical limits come from ``fes_bench.feasibility`` (the plant's own static muscle forces,
+Physical limits come from ``fes_bench.plant.feasibility`` (the plant's own static muscle forces,
 moment arms and gravity), checked here against the box formula for one joint.
 
 Figures of the full runs on the Arm26 wraps fitted to OpenSim (docs/predictor.md; the tests
@@ -33,10 +33,11 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from fes_bench.config import load_protocol
+from fes_bench.run.load import load_protocol
 from fes_bench.controllers.predictor import PredictorDesign, initial_state, predictor_step
-from fes_bench.feasibility import StaticArm, static_arm
-from fes_bench.runner import RunResult, run_protocol
+from fes_bench.plant.feasibility import StaticArm, static_arm
+from fes_bench.run.runner import RunResult
+from fes_bench.run.protocol_run import run_protocol
 
 ROOT = Path(__file__).resolve().parents[3]
 PROTOCOLS = ROOT / "protocols"

@@ -408,8 +408,8 @@ def _context(joints=("r_elbow_flex",), sample_time=DT, kind="joint") -> Controll
 
 
 def test_registered_and_wrapper_matches_pure_step():
-    assert CONTROLLERS.get("predictor") is PredictorController
-    assert CONTROLLERS.get("predictor_mimo") is PredictorMimoController
+    assert CONTROLLERS["predictor"] is PredictorController
+    assert CONTROLLERS["predictor_mimo"] is PredictorMimoController
     params = {**EXAMPLE_581, "u_max": 1.0}
     ctrl = PredictorController(params, _context())
     d = ctrl.design

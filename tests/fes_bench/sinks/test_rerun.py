@@ -23,8 +23,9 @@ from scipy import signal
 
 from arm_models.arm26 import ARM26_MUSCLES, compile_model, default_spec
 from fes_bench.cli import main
-from fes_bench.config import load_protocol
-from fes_bench.runner import RunResult, run_protocol
+from fes_bench.run.load import load_protocol
+from fes_bench.run.runner import RunResult
+from fes_bench.run.protocol_run import run_protocol
 from fes_bench.sinks.rerun import (
     BandPower,
     RerunMode,

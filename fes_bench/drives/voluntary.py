@@ -1,0 +1,168 @@
+"""The patient's own drive (the ``voluntary`` block): what the arm does without FES.
+
+Modes:
+
+* ``co_contraction``: a constant excitation ``level`` on the listed muscles;
+* ``hold_posture``: the excitations that hold the target posture against gravity, from static
+  optimisation with the plant's own muscle model (minimum sum of squared activations subject to
+  the muscles' joint moments balancing gravity at zero velocity), computed along the target
+  trajectory and interpolated (feed-forward), plus ``level``;
+* ``feedforward``: a given excitation pattern per muscle (signals), plus ``level``.
+
+Optionally a slow voluntary ``posture_loop``: a low-gain PD on the angle error with a neural
+delay (~100 ms) standing in for the patient's own postural control; its signed output goes to
+the agonist/antagonist groups like an FES joint command.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy import optimize
+
+from fes_bench.protocol.voluntary import DEFAULT_LOOP_MAPPING, VoluntaryConfig
+
+from fes_bench.plant.engine import Engine
+from fes_bench.protocol.spec import Protocol
+
+
+class VoluntaryDrive:
+    """The voluntary excitation per controller period (feed-forward table + delayed PD loop)."""
+
+    def __init__(self, cfg: VoluntaryConfig, protocol: Protocol, engine: Engine, t: np.ndarray):
+        self.cfg = cfg
+        muscles = engine.muscle_names
+        n = len(muscles)
+        h = engine.timestep
+        joints = engine.joint_names
+        posture = protocol.model.initial_posture.radians()
+        targets = np.zeros((t.size, len(joints)))
+        for i, j in enumerate(joints):
+            if cfg.target and j in cfg.target:
+                targets[:, i] = cfg.target_radians(j, t)
+            else:
+                targets[:, i] = posture.get(j, 0.0)
+        self.targets = targets
+        ff = np.zeros((t.size, n))
+        level = np.zeros(n)
+        for i, m in enumerate(muscles):
+            if not cfg.muscles or m in cfg.muscles:
+                level[i] = cfg.level
+        if cfg.mode == "hold_posture":
+            step = max(1, int(round(1.0 / cfg.hold_samples_hz / h)))
+            ks = np.unique(np.r_[np.arange(0, t.size, step), t.size - 1])
+            geometry = _Geometry(engine)
+            cache: dict[bytes, np.ndarray] = {}
+            rows = []
+            for k in ks:  # a held posture is solved once, not at every sample
+                key = targets[k].tobytes()
+                if key not in cache:
+                    cache[key] = hold_excitations(engine, targets[k], geometry)
+                rows.append(cache[key])
+            samples = np.array(rows)
+            for i in range(n):
+                ff[:, i] = np.interp(np.arange(t.size), ks, samples[:, i])
+        elif cfg.mode == "feedforward":
+            for i, m in enumerate(muscles):
+                if m in cfg.pattern:
+                    ff[:, i] = cfg.pattern[m].evaluate(t)[0]
+        self.feedforward = ff + level
+        self.loop = cfg.posture_loop
+        self._dy = np.zeros(len(joints))
+        self._prev = None
+        if self.loop is not None:
+            mapping = dict(DEFAULT_LOOP_MAPPING)
+            mapping.update(self.loop.mapping)
+            self.pos = np.zeros((n, len(joints)))
+            self.neg = np.zeros((n, len(joints)))
+            for c, j in enumerate(joints):
+                mp = mapping.get(j)
+                if mp is None:
+                    continue
+                for m in mp.agonists:
+                    if m in muscles:
+                        self.pos[muscles.index(m), c] = 1.0
+                for m in mp.antagonists:
+                    if m in muscles:
+                        self.neg[muscles.index(m), c] = 1.0
+            self.delay_steps = int(round(self.loop.delay / h))
+            self.h = h
+        self.jidx = list(range(len(joints)))
+
+    def excitation(self, k: int, history: Any, engine: Engine) -> np.ndarray:
+        """The voluntary excitation to hold over the period starting at physics step ``k``."""
+        u = self.feedforward[k].copy()
+        if self.loop is None:
+            return u
+        src = max(0, k - self.delay_steps)
+        y = np.array(history.all_joints(src) if hasattr(history, "all_joints") else engine.q, dtype=float)
+        if self._prev is None:
+            self._prev = (k, y)
+        k0, y0 = self._prev
+        if k > k0:
+            raw = (y - y0) / ((k - k0) * self.h)
+            tf = self.loop.derivative_filter_time
+            alpha = (k - k0) * self.h / (tf + (k - k0) * self.h) if tf > 0 else 1.0
+            self._dy += alpha * (raw - self._dy)
+        self._prev = (k, y)
+        e = self.targets[src] - y
+        v = np.clip(self.loop.kp * e - self.loop.kd * self._dy, -1.0, 1.0)
+        return u + self.pos @ np.maximum(v, 0.0) + self.neg @ np.maximum(-v, 0.0)
+
+
+class _Geometry:
+    """The plant's gravity and moment-arm evaluators, built once for many postures."""
+
+    def __init__(self, engine: Engine):
+        import mujoco
+
+        from arm_models.arm26 import MomentArms
+
+        self.data = mujoco.MjData(engine.model)
+        self.moment_arms = MomentArms(engine.arm.spec)
+
+
+def hold_excitations(engine: Engine, q: np.ndarray, geometry: _Geometry | None = None) -> np.ndarray:
+    """Minimum-effort activations holding posture ``q`` (free joints, rad) against gravity.
+
+    Static optimisation: minimise sum a_i^2 subject to sum_i r_ij F_i(a_i) = G_j(q) for every
+    free joint j, ``a`` in [minimum activation, 1], with F_i the static-equilibrium tendon force
+    of the plant's own muscle model at the posture's MTU lengths and r_ij the moment arms (MuJoCo
+    tendon Jacobian). At steady state excitation equals activation. Raises ``ValueError`` when no
+    activation pattern can hold the posture.
+    """
+    import mujoco
+
+    from arm_models.arm26 import ARM26_JOINTS
+
+    geometry = geometry or _Geometry(engine)
+    m = engine.model
+    d = geometry.data
+    d.qpos[engine._qadr] = q
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    gravity = d.qfrc_bias[engine._dadr].copy()  # generalized force the muscles must supply
+    full = np.array([engine.arm.spec.locked_joints.get(j, 0.0) for j in ARM26_JOINTS])
+    for i, j in enumerate(engine.joint_names):
+        full[ARM26_JOINTS.index(j)] = q[i]
+    lengths, arms = geometry.moment_arms.at(full)
+    lmt = lengths.copy()
+    r = arms[:, [ARM26_JOINTS.index(j) for j in engine.joint_names]].copy()  # (M, J), OpenSim sign
+    muscles = engine.muscles
+    amin = muscles.params[:, 7]
+
+    def forces(a: np.ndarray) -> np.ndarray:
+        return muscles.equilibrium(a, lmt).tendon_force
+
+    def residual(a: np.ndarray) -> np.ndarray:
+        return (r.T @ forces(a) - gravity) / 10.0  # N m scaled to ~1
+
+    res = optimize.minimize(lambda a: float(a @ a), np.full(len(amin), 0.1), jac=lambda a: 2 * a,
+                            constraints=[{"type": "eq", "fun": residual}],
+                            bounds=list(zip(amin, np.ones_like(amin))), method="SLSQP",
+                            options={"ftol": 1e-10, "maxiter": 200})
+    if not res.success or np.max(np.abs(residual(res.x))) > 1e-4:
+        raise ValueError(f"voluntary.hold_posture: no activation pattern holds the posture "
+                         f"{np.degrees(q).round(2).tolist()} deg against gravity ({res.message})")
+    return np.clip(res.x, 0.0, 1.0)

@@ -1,0 +1,1 @@
+"""Experiments built from runs: the tremor frequency sweep."""

@@ -1,0 +1,601 @@
+"""The protocol file: typed, frozen configuration with strict loading and ``--set`` overrides.
+
+A protocol YAML says what is simulated (``model``, ``simulation``), what the arm should do
+(``reference``), how it is controlled and measured (``controller``, ``sensors``,
+``excitation``, ``tremor``, ``voluntary``) and what comes out (``outputs``, ``metrics``).
+``load_protocol`` parses it with ``yaml.safe_load``, applies ``--set key.path=value``
+overrides to the raw tree (so they are validated exactly like the file), converts it with
+``fes_bench.protocol.schema`` and then checks cross-references (joint and muscle names, registry
+names, controller rate against the physics step, files). Every problem is reported with the
+file, the key path and what is allowed.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Callable, Literal, Mapping
+
+import yaml
+
+from arm_models.arm26 import ARM26_JOINTS, ARM26_MUSCLES
+
+from fes_bench.errors import ConfigError
+from fes_bench.protocol.schema import empty_mapping, Problems, convert, convert_dataclass, join, to_plain
+from fes_bench.protocol.signals import SignalNode
+from fes_bench.protocol.tremor import TREMOR_NODE, TremorModel
+from fes_bench.protocol.voluntary import VoluntaryConfig
+
+ANGLE_UNITS = ("deg", "rad")
+
+
+def to_radians(value: float, units: str) -> float:
+    return math.radians(value) if units == "deg" else float(value)
+
+
+# ----------------------------------------------------------------------------- model
+@dataclass(frozen=True)
+class BodyOverride:
+    """Per-body parameter overrides (body frame, about the centre of mass).
+
+    Attributes:
+        mass: kg (the inertia is not rescaled by a mass change; use ``inertia_scale``).
+        inertia_scale: factor on the inertia tensor.
+        mass_center: centre of mass (x, y, z) in the body frame, m.
+        inertia: (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) about the centre of mass, kg m^2 (replaces it;
+            ``inertia_scale`` then multiplies it).
+    """
+
+    mass: float | None = None
+    inertia_scale: float | None = None
+    mass_center: tuple[float, float, float] | None = None
+    inertia: tuple[float, float, float, float, float, float] | None = None
+
+    def validate(self) -> list[tuple[str, str]]:
+        out = []
+        if self.mass is not None and self.mass <= 0:
+            out.append(("mass", "must be > 0 kg"))
+        if self.inertia_scale is not None and self.inertia_scale <= 0:
+            out.append(("inertia_scale", "must be > 0"))
+        if self.inertia is not None and min(self.inertia[:3]) <= 0:
+            out.append(("inertia", "principal moments (first three) must be > 0"))
+        return out
+
+
+@dataclass(frozen=True)
+class Posture:
+    """Joint angles (and optionally speeds) with explicit units."""
+
+    units: Literal["deg", "rad"]
+    angles: Mapping[str, float] = field(default_factory=empty_mapping)
+    speeds: Mapping[str, float] = field(default_factory=empty_mapping)
+
+    def radians(self) -> dict[str, float]:
+        return {j: to_radians(v, self.units) for j, v in self.angles.items()}
+
+    def speeds_radians(self) -> dict[str, float]:
+        return {j: to_radians(v, self.units) for j, v in self.speeds.items()}
+
+
+MUSCLE_OVERRIDE_KEYS = (
+    "max_isometric_force",
+    "optimal_fiber_length",
+    "tendon_slack_length",
+    "pennation_angle_at_optimal",
+    "max_contraction_velocity",
+    "activation_time_constant",
+    "deactivation_time_constant",
+)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The plant.
+
+    Attributes:
+        arm: arm model (``arm26``).
+        muscle_model: a registered muscle model (``thelen``, ``millard``).
+        activation_dynamics: ``opensim`` (tau depends on activation) or ``dissertation`` (eq 2.32).
+        actuation: ``muscles`` or ``torque`` (a motor per free joint, no muscles).
+        locked_joints: joints held at their initial angle (no DOF).
+        muscles: per-muscle property overrides ``{muscle: {property: value}}`` (SI units).
+        bodies: per-body overrides (mass, inertia_scale).
+        initial_posture: joint angles/speeds at t = 0 (unlisted joints: 0).
+        initial_activation: one value for all muscles, a ``{muscle: value}`` mapping (unlisted
+            muscles take the excitation at t = 0), or ``excitation`` (each muscle starts at its
+            excitation at t = 0, OpenSim's usual set-up). Fibers start at static equilibrium.
+    """
+
+    arm: Literal["arm26"] = "arm26"
+    muscle_model: str = "thelen"
+    activation_dynamics: Literal["opensim", "dissertation"] = "opensim"
+    actuation: Literal["muscles", "torque"] = "muscles"
+    locked_joints: tuple[str, ...] = ()
+    muscles: Mapping[str, Mapping[str, float]] = field(default_factory=empty_mapping)
+    bodies: Mapping[str, BodyOverride] = field(default_factory=empty_mapping)
+    initial_posture: Posture = Posture(units="deg")
+    initial_activation: float | Mapping[str, float] | Literal["excitation"] = "excitation"
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Duration (s), physics step (s) and the run's seed (noise, tremor jitter)."""
+
+    duration: float
+    timestep: float = 0.001
+    seed: int = 0
+
+    def validate(self) -> list[tuple[str, str]]:
+        out = []
+        if self.duration <= 0:
+            out.append(("duration", f"must be > 0 s, got {self.duration}"))
+        if not 1e-5 <= self.timestep <= 0.01:
+            out.append(("timestep", f"must be in [1e-5, 0.01] s, got {self.timestep}"))
+        if self.seed < 0:
+            out.append(("seed", "must be >= 0"))
+        return out
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.timestep))
+
+
+# ----------------------------------------------------------------------------- reference
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """Desired trajectory of one joint: a signal node with explicit angle units."""
+
+    units: Literal["deg", "rad"]
+    signal: SignalNode
+
+
+# ----------------------------------------------------------------------------- controller
+@dataclass(frozen=True)
+class JointMapping:
+    """Signed virtual command -> excitations (dissertation section 5.9).
+
+    A positive command ``v`` drives the agonists with ``gain * v``, a negative one the
+    antagonists with ``gain * |v|``; the command is saturated to [-1, 1] first.
+    """
+
+    agonists: tuple[str, ...]
+    antagonists: tuple[str, ...] = ()
+    gain: float = 1.0
+
+    def validate(self) -> list[tuple[str, str]]:
+        out = []
+        if not self.agonists:
+            out.append(("agonists", "needs at least one muscle"))
+        both = set(self.agonists) & set(self.antagonists)
+        if both:
+            out.append(("antagonists", f"muscles in both groups: {sorted(both)}"))
+        if self.gain <= 0:
+            out.append(("gain", "must be > 0"))
+        return out
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The controller: a registered name, its parameters, rate, observation and mapping.
+
+    Attributes:
+        name: a registered controller (``fes-bench list`` shows them).
+        rate_hz: sample rate; its period must be a whole multiple of the physics step.
+        joints: controlled joints (default: the joints with a reference).
+        observes: what it measures; defaults to the controller's own kind
+            (``joint_angle`` for output feedback, ``full_state`` for model-based).
+        params: the controller's parameters (validated by the controller).
+        mapping: per joint, how a signed virtual command maps to muscles (controllers that
+            emit joint commands); per-muscle controllers need none.
+    """
+
+    name: str = "open_loop"
+    rate_hz: float = 1000.0
+    joints: tuple[str, ...] = ()
+    observes: Literal["joint_angle", "full_state"] | None = None
+    params: Mapping[str, Any] = field(default_factory=empty_mapping)
+    mapping: Mapping[str, JointMapping] = field(default_factory=empty_mapping)
+
+    def validate(self) -> list[tuple[str, str]]:
+        return [("rate_hz", "must be > 0")] if self.rate_hz <= 0 else []
+
+
+# ----------------------------------------------------------------------------- sensing, drive
+@dataclass(frozen=True)
+class SensorConfig:
+    """What the controller measures of each controlled joint angle.
+
+    Attributes:
+        rate_hz: sampling rate (default: the controller's); the controller sees the last sample.
+        noise_std: additive Gaussian noise (std, in ``units``), seeded by the run seed.
+        quantization: resolution (in ``units``); 0 for none.
+        delay: transport delay (s), a whole number of physics steps.
+        units: units of ``noise_std`` and ``quantization``.
+    """
+
+    rate_hz: float | None = None
+    noise_std: float = 0.0
+    quantization: float = 0.0
+    delay: float = 0.0
+    units: Literal["deg", "rad"] = "deg"
+
+    def validate(self) -> list[tuple[str, str]]:
+        out = []
+        if self.rate_hz is not None and self.rate_hz <= 0:
+            out.append(("rate_hz", "must be > 0"))
+        for key in ("noise_std", "quantization", "delay"):
+            if getattr(self, key) < 0:
+                out.append((key, "must be >= 0"))
+        return out
+
+
+@dataclass(frozen=True)
+class ExcitationConfig:
+    """How drives combine: ``clip(baseline + voluntary + tremor + FES, 0, 1)`` per muscle.
+
+    ``baseline`` is a constant drive per muscle (a number applies to every muscle).
+    """
+
+    baseline: float | Mapping[str, float] = 0.0
+
+
+@dataclass(frozen=True)
+class OutputsConfig:
+    """What a run writes.
+
+    Attributes:
+        folder: run folder (``{name}`` expands to the protocol name); ``--out`` overrides it.
+        signals: glob patterns of time-series columns to keep (``time`` always kept).
+        formats: ``parquet`` is always written; add ``csv`` for a CSV copy.
+        rerun: also record a Rerun ``.rrd`` file in the run folder.
+        decimation: keep every n-th physics step in the time series.
+    """
+
+    folder: str = "runs/{name}"
+    signals: tuple[str, ...] = ("*",)
+    formats: tuple[Literal["parquet", "csv"], ...] = ("parquet",)
+    rerun: bool = False
+    decimation: int = 1
+
+    def validate(self) -> list[tuple[str, str]]:
+        out = []
+        if self.decimation < 1:
+            out.append(("decimation", "must be >= 1"))
+        if not self.signals:
+            out.append(("signals", "needs at least one pattern"))
+        return out
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """Metric settings (see ``docs/metrics.md``).
+
+    Attributes:
+        settle_window: s; the ``settled`` block starts here.
+        settling_band: band (in ``units``) the error must stay within for the settling time.
+        tremor_band_hz: band of the tremor power metric.
+        units: units of ``settling_band``.
+    """
+
+    settle_window: float = 1.0
+    settling_band: float = 2.0
+    units: Literal["deg", "rad"] = "deg"
+    tremor_band_hz: tuple[float, float] = (3.0, 12.0)
+
+    def validate(self) -> list[tuple[str, str]]:
+        out = []
+        if self.settle_window < 0:
+            out.append(("settle_window", "must be >= 0 s"))
+        if self.settling_band <= 0:
+            out.append(("settling_band", "must be > 0"))
+        lo, hi = self.tremor_band_hz
+        if not 0 < lo < hi:
+            out.append(("tremor_band_hz", "needs 0 < low < high"))
+        return out
+
+
+# ----------------------------------------------------------------------------- protocol
+@dataclass(frozen=True)
+class Protocol:
+    """A complete experiment. ``source`` is the file it came from (not written back)."""
+
+    name: str
+    simulation: SimulationConfig
+    description: str = ""
+    model: ModelConfig = ModelConfig()
+    reference: Mapping[str, ReferenceConfig] = field(default_factory=empty_mapping)
+    controller: ControllerConfig = ControllerConfig()
+    sensors: SensorConfig = SensorConfig()
+    excitation: ExcitationConfig = ExcitationConfig()
+    tremor: TremorModel | None = None
+    voluntary: VoluntaryConfig | None = None
+    variants: Mapping[str, Any] = field(default_factory=empty_mapping)
+    outputs: OutputsConfig = OutputsConfig()
+    metrics: MetricsConfig = MetricsConfig()
+    source: str = field(default="<memory>", compare=False, repr=False)
+
+    @property
+    def controlled_joints(self) -> tuple[str, ...]:
+        return self.controller.joints or tuple(self.reference)
+
+    @property
+    def free_joints(self) -> tuple[str, ...]:
+        return tuple(j for j in ARM26_JOINTS if j not in self.model.locked_joints)
+
+
+_TOP_KEYS = {f.name for f in dataclasses.fields(Protocol)} - {"source"}
+
+
+# ----------------------------------------------------------------------------- overrides
+def parse_set(expr: str) -> tuple[tuple[str, ...], Any]:
+    """``a.b.c=value`` -> (("a", "b", "c"), value), the value parsed as a YAML scalar/flow node."""
+    if "=" not in expr:
+        raise ValueError(f"--set {expr!r}: expected KEY.PATH=VALUE")
+    key, raw = expr.split("=", 1)
+    parts = tuple(p for p in key.strip().split("."))
+    if not all(parts):
+        raise ValueError(f"--set {expr!r}: empty key in {key!r}")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as exc:
+        raise ValueError(f"--set {expr!r}: value is not valid YAML: {exc}") from None
+    return parts, value
+
+
+def apply_sets(tree: Any, sets: list[str], source: str) -> Any:
+    """Apply ``--set`` overrides to a raw YAML tree (copied), creating missing mappings."""
+    tree = copy.deepcopy(tree) if tree is not None else {}
+    for expr in sets:
+        try:
+            parts, value = parse_set(expr)
+        except ValueError as exc:
+            raise ConfigError(source, [("--set", str(exc))]) from None
+        node = tree
+        for i, p in enumerate(parts[:-1]):
+            if not isinstance(node, dict):
+                raise ConfigError(source, [(".".join(parts[:i]), f"--set {expr}: not a mapping, cannot set {p!r}")])
+            if p not in node or node[p] is None:
+                node[p] = {}
+            node = node[p]
+        if not isinstance(node, dict):
+            raise ConfigError(source, [(".".join(parts[:-1]), f"--set {expr}: not a mapping")])
+        node[parts[-1]] = value
+    return tree
+
+
+# ----------------------------------------------------------------------------- loading
+def read_yaml(path: str | Path) -> Any:
+    """``yaml.safe_load`` of a file, errors as ``ConfigError`` naming the file and line."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(str(path), [("", f"cannot read file: {exc.strerror or exc}")]) from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(str(path), [("", f"malformed YAML{where}: {problem}")]) from None
+
+
+def load_protocol(path: str | Path, sets: list[str] | None = None, variant: str | None = None,
+                  plugins: PluginCheck | None = None) -> Protocol:
+    """Read, override, convert and check a protocol file. Raises ``ConfigError``.
+
+    ``variant`` names an entry of the file's ``variants`` (a partial protocol tree, e.g. another
+    FES controller) merged over the file before the overrides.
+    """
+    path = Path(path)
+    tree = read_yaml(path)
+    if variant is not None:
+        tree = select_variant(tree, variant, str(path))
+    tree = apply_sets(tree, list(sets or []), str(path))
+    return protocol_from_tree(tree, source=str(path), base=path.parent, plugins=plugins)
+
+
+def merge_variant(tree: Mapping[str, Any], variant: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``tree`` with the top-level blocks of ``variant`` replacing its own (deep copies)."""
+    out = copy.deepcopy(dict(tree))
+    for key, value in (variant or {}).items():
+        out[key] = copy.deepcopy(value)
+    return out
+
+
+def select_variant(tree: Any, name: str, source: str) -> dict[str, Any]:
+    """The protocol tree with variant ``name`` merged in (its ``variants`` kept for reference)."""
+    variants = tree.get("variants") if isinstance(tree, Mapping) else None
+    if not isinstance(variants, Mapping) or name not in variants:
+        names = ", ".join(variants) if isinstance(variants, Mapping) else "(none)"
+        raise ConfigError(source, [("variants", f"no variant {name!r}; variants: {names}")])
+    return merge_variant(tree, variants[name])
+
+
+#: The run layer's check of a protocol's plug-in blocks (the controller's, against the registry
+#: above this layer): adds problems with their key paths and returns the protocol with the
+#: plug-in's defaults made explicit. ``protocol_from_tree`` calls it on the protocol and on
+#: every variant, so this layer never imports what sits above it.
+PluginCheck = Callable[["Protocol", Problems], "Protocol"]
+
+
+def protocol_from_tree(tree: Any, source: str = "<memory>", base: Path | None = None,
+                       plugins: PluginCheck | None = None) -> Protocol:
+    """Convert a plain tree to a checked ``Protocol`` (file paths relative to ``base``).
+
+    ``plugins`` checks the plug-in blocks (``fes_bench.run.load.check_plugins``); without it they
+    are parsed but not checked against their plug-ins (use ``fes_bench.load_protocol``).
+    """
+    problems = Problems()
+    if not isinstance(tree, Mapping):
+        raise ConfigError(source, [("", f"expected a mapping at the top level, got {type(tree).__name__}")])
+    raw = dict(tree)
+    tremor_raw = raw.pop("tremor", None)
+    voluntary_raw = raw.pop("voluntary", None)
+    proto = convert_dataclass(raw, Protocol, "", problems)
+    tremor = voluntary = None
+    if tremor_raw is not None:
+        tremor = convert(tremor_raw, TREMOR_NODE, "tremor", problems)
+    if voluntary_raw is not None:
+        voluntary = convert_dataclass(voluntary_raw, VoluntaryConfig, "voluntary", problems)
+    if problems:
+        raise ConfigError(source, problems.items)
+    proto = dataclasses.replace(proto, tremor=tremor, voluntary=voluntary, source=source)
+    proto = _resolve_paths(proto, base or Path.cwd())
+    check_protocol(proto, problems)
+    if plugins is not None:
+        proto = plugins(proto, problems)
+    if problems:
+        raise ConfigError(source, problems.items)
+    for name, variant in proto.variants.items():
+        if not isinstance(variant, Mapping):
+            problems.add(f"variants.{name}", "expected a mapping of protocol blocks to replace")
+            continue
+        bad = sorted(set(variant) - _TOP_KEYS - {"variants"})
+        for key in bad:
+            problems.add(f"variants.{name}.{key}", f"unknown key; allowed: {', '.join(sorted(_TOP_KEYS))}")
+        if bad or "variants" in variant:
+            continue
+        try:
+            protocol_from_tree(merge_variant({k: v for k, v in tree.items() if k != "variants"}, variant),
+                               source=source, base=base, plugins=plugins)
+        except ConfigError as exc:
+            for path, msg in exc.problems:
+                problems.add(f"variants.{name}.{path}", msg)
+    if problems:
+        raise ConfigError(source, problems.items)
+    return proto
+
+
+def _resolve_paths(p: Protocol, base: Path) -> Protocol:
+    refs = {j: dataclasses.replace(r, signal=r.signal.resolve_paths(base)) for j, r in p.reference.items()}
+    ctrl_params = dict(p.controller.params)
+    return dataclasses.replace(p, reference=MappingProxyType(refs),
+                               controller=dataclasses.replace(p.controller, params=MappingProxyType(ctrl_params)))
+
+
+def check_protocol(p: Protocol, problems: Problems) -> None:
+    """Cross-field checks against the arm's names and the muscle-model registry (the controller
+    block is the plug-in check's, ``PluginCheck``)."""
+    from muscles import muscle_models
+
+    m = p.model
+    for i, j in enumerate(m.locked_joints):
+        if j not in ARM26_JOINTS:
+            problems.add(f"model.locked_joints[{i}]", f"unknown joint {j!r}; joints: {', '.join(ARM26_JOINTS)}")
+    if len(set(m.locked_joints)) != len(m.locked_joints):
+        problems.add("model.locked_joints", "lists a joint twice")
+    if m.actuation == "muscles" and m.muscle_model not in muscle_models():
+        problems.add("model.muscle_model", f"unknown muscle model {m.muscle_model!r}; valid: {', '.join(sorted(muscle_models()))}")
+    for mus, props in m.muscles.items():
+        if mus not in ARM26_MUSCLES:
+            problems.add(f"model.muscles.{mus}", f"unknown muscle; muscles: {', '.join(ARM26_MUSCLES)}")
+            continue
+        for key, value in props.items():
+            if key not in MUSCLE_OVERRIDE_KEYS:
+                problems.add(f"model.muscles.{mus}.{key}", f"unknown property; allowed: {', '.join(MUSCLE_OVERRIDE_KEYS)}")
+            elif not isinstance(value, (int, float)) or isinstance(value, bool) or value <= 0 and key != "pennation_angle_at_optimal":
+                problems.add(f"model.muscles.{mus}.{key}", f"expected a positive number, got {value!r}")
+    from arm_models.arm26 import default_spec
+
+    bodies = tuple(default_spec().bodies)
+    for body in m.bodies:
+        if body not in bodies:
+            problems.add(f"model.bodies.{body}", f"unknown body; bodies: {', '.join(bodies)}")
+    for key, values in (("angles", m.initial_posture.angles), ("speeds", m.initial_posture.speeds)):
+        for j in values:
+            if j not in ARM26_JOINTS:
+                problems.add(f"model.initial_posture.{key}.{j}", f"unknown joint; joints: {', '.join(ARM26_JOINTS)}")
+    if isinstance(m.initial_activation, float):
+        if not 0.0 <= m.initial_activation <= 1.0:
+            problems.add("model.initial_activation", "must be in [0, 1]")
+    elif isinstance(m.initial_activation, Mapping):
+        for mus, v in m.initial_activation.items():
+            if mus not in ARM26_MUSCLES:
+                problems.add(f"model.initial_activation.{mus}", f"unknown muscle; muscles: {', '.join(ARM26_MUSCLES)}")
+            elif not 0.0 <= v <= 1.0:
+                problems.add(f"model.initial_activation.{mus}", "must be in [0, 1]")
+    if isinstance(p.excitation.baseline, Mapping):
+        for mus, v in p.excitation.baseline.items():
+            if mus not in ARM26_MUSCLES:
+                problems.add(f"excitation.baseline.{mus}", f"unknown muscle; muscles: {', '.join(ARM26_MUSCLES)}")
+            elif not 0.0 <= v <= 1.0:
+                problems.add(f"excitation.baseline.{mus}", "must be in [0, 1]")
+    elif not 0.0 <= p.excitation.baseline <= 1.0:
+        problems.add("excitation.baseline", "must be in [0, 1]")
+
+    free = p.free_joints
+    for j in p.reference:
+        if j not in ARM26_JOINTS:
+            problems.add(f"reference.{j}", f"unknown joint; joints: {', '.join(ARM26_JOINTS)}")
+        elif j not in free:
+            problems.add(f"reference.{j}", "joint is locked (model.locked_joints)")
+    for i, j in enumerate(p.controller.joints):
+        if j not in free:
+            problems.add(f"controller.joints[{i}]", f"{j!r} is not a free joint; free joints: {', '.join(free)}")
+    for j, r in p.reference.items():
+        for sub, msg in _signal_file_problems(r.signal):
+            problems.add(join(f"reference.{j}.signal", sub), msg)
+
+    c = p.controller
+    period = 1.0 / c.rate_hz if c.rate_hz > 0 else 0.0
+    ratio = period / p.simulation.timestep if p.simulation.timestep > 0 else 0
+    if c.rate_hz > 0 and (ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio)):
+        problems.add("controller.rate_hz", f"period {period:.6g} s must be a whole multiple of the physics step "
+                                           f"simulation.timestep = {p.simulation.timestep:g} s")
+    for j, mp in c.mapping.items():
+        if j not in free:
+            problems.add(f"controller.mapping.{j}", f"not a free joint; free joints: {', '.join(free)}")
+        for group in ("agonists", "antagonists"):
+            for i, mus in enumerate(getattr(mp, group)):
+                if mus not in ARM26_MUSCLES:
+                    problems.add(f"controller.mapping.{j}.{group}[{i}]", f"unknown muscle {mus!r}; muscles: {', '.join(ARM26_MUSCLES)}")
+    s = p.sensors
+    if s.rate_hz is not None and s.rate_hz > 0:
+        sp = 1.0 / s.rate_hz / p.simulation.timestep
+        if abs(sp - round(sp)) > 1e-6 * max(1.0, sp) or sp < 1 - 1e-9:
+            problems.add("sensors.rate_hz", "period must be a whole multiple of simulation.timestep")
+    d = s.delay / p.simulation.timestep
+    if abs(d - round(d)) > 1e-6 * max(1.0, d):
+        problems.add("sensors.delay", "must be a whole number of physics steps (simulation.timestep)")
+    for i, pattern in enumerate(p.outputs.signals):
+        if not pattern:
+            problems.add(f"outputs.signals[{i}]", "empty pattern")
+    if p.tremor is not None:
+        for sub, msg in p.tremor.check(p):
+            problems.add(join("tremor", sub), msg)
+    if p.voluntary is not None:
+        for sub, msg in p.voluntary.check(p):
+            problems.add(join("voluntary", sub), msg)
+
+
+def _signal_file_problems(sig: Any) -> list[tuple[str, str]]:
+    out = []
+    for sub, msg in sig.validate():
+        out.append((f"{sig.TAG}.{sub}" if sub else sig.TAG, msg))
+    for f in dataclasses.fields(sig):
+        child = getattr(sig, f.name)
+        children = child if isinstance(child, tuple) else (child,)
+        for i, c in enumerate(children):
+            if hasattr(c, "TAG") and hasattr(c, "evaluate"):
+                name = f"{sig.TAG}.{f.name}" + (f"[{i}]" if isinstance(child, tuple) else "")
+                out += [(f"{name}.{s}", m) for s, m in _signal_file_problems(c)]
+    return out
+
+
+def protocol_to_plain(p: Protocol) -> dict[str, Any]:
+    """Every field, defaults included, as plain data (``protocol.resolved.yaml``)."""
+    out = {}
+    for f in dataclasses.fields(p):
+        if f.name == "source":
+            continue
+        out[f.name] = to_plain(getattr(p, f.name))
+    return out
+
+
+def dump_protocol(p: Protocol) -> str:
+    return yaml.safe_dump(protocol_to_plain(p), sort_keys=False, default_flow_style=None, width=100)

@@ -1,0 +1,75 @@
+"""The runner's per-period kernels: drive combination and the engine's advance, compiled.
+
+``combine`` turns a controller command into FES excitations and the clipped total drive;
+``combine_advance`` does that and advances the physics over the period in one numba call.
+The Python loop and the compiled loops (``fes_bench.run.compiled_loops``) call the same two
+kernels, which is why their results are identical bit for bit.
+"""
+
+from __future__ import annotations
+
+import os as _os
+
+import numba
+import numpy as np
+
+import muscles as _muscles
+from fes_bench.plant.engine import advance_steps
+from muscles.jit import invalidate_stale_caches
+
+_HERE = _os.path.dirname(_os.path.abspath(__file__))
+_PACKAGE = _os.path.dirname(_HERE)
+# These kernels (and the compiled loops beside them) inline the engine's, the muscles' and the
+# controllers' kernels; numba re-validates a cache against its own file only.
+invalidate_stale_caches([_HERE], [_os.path.dirname(_os.path.abspath(_muscles.__file__)), _HERE,
+                                  _os.path.join(_PACKAGE, "plant"), _os.path.join(_PACKAGE, "controllers")])
+
+#: Command modes of ``combine``.
+MODE_JOINT, MODE_MUSCLE, MODE_OTHER, MODE_OPEN_LOOP = 0, 1, 2, 3
+
+
+@numba.njit(cache=True, nogil=True)
+def combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop):
+    """Command -> FES excitations -> total drive, clipped; logs filled for rows k:stop.
+
+    ``mode`` 0: signed joint commands saturated to [-1, 1], split by the mapping matrices;
+    1: per-muscle excitations saturated to [0, 1]; 2: joint torques (no FES term, the command
+    is logged); 3: open loop (commands already logged). Returns the applied (saturated) command.
+    """
+    nm = passive.shape[1]
+    fes = np.zeros(nm)
+    if mode == 0:
+        applied_cmd = np.minimum(np.maximum(cmd, -1.0), 1.0)
+        for i in range(nm):
+            acc = 0.0
+            for j in range(applied_cmd.shape[0]):
+                v = applied_cmd[j]
+                acc += pos[i, j] * v if v > 0.0 else -neg[i, j] * v
+            fes[i] = acc
+    elif mode == 1:
+        applied_cmd = np.minimum(np.maximum(cmd, 0.0), 1.0)
+        fes[:] = cmd
+    else:
+        applied_cmd = cmd.copy()
+    for row in range(k, stop):
+        if mode != 3:
+            cmd_log[row, :] = applied_cmd
+        if mode < 2:
+            fes_log[row, :] = fes
+        for i in range(nm):
+            x = passive[row, i] + vol[i] + fes[i]
+            requested[row, i] = x
+            applied[row, i] = min(max(x, 0.0), 1.0)
+    return applied_cmd
+
+
+@numba.njit(cache=True, nogil=True)
+def combine_advance(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
+                     addr, idx, params, state, no_torque, h, t0, out, limits, y, meas_log):
+    """``combine`` then the engine's ``_advance`` over the period, in one compiled call."""
+    applied_cmd = combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
+    for row in range(k, stop):
+        meas_log[row, :] = y
+    status, steps, index = advance_steps(addr, idx, params, state, applied[k:stop], no_torque, n, h, t0, out, k,
+                                           limits, 1)
+    return status, steps, index, applied_cmd
