@@ -106,6 +106,45 @@ def band_power(x: np.ndarray, fs: float, band: Sequence[float], nperseg: int | N
     return power, peak, f, p
 
 
+class TrailingBandPower:
+    """Trailing-window power of a band of several signals, chunk by chunk (a live estimate).
+
+    ``band_power`` is the run's figure (Welch's PSD over the whole analysis window); this is its
+    causal, streaming counterpart for a live view: each signal goes through a causal
+    Butterworth band-pass (order 2 per edge, i.e. 4th order; the filter starts in steady state
+    at the first sample, so an initial offset is no step), then the squared output is averaged
+    over the trailing ``window_s`` (over the samples so far during the first window). A
+    sinusoid of amplitude A inside the band settles at A^2/2, as in ``band_power``.
+    """
+
+    def __init__(self, rate_hz: float, n: int, band: Sequence[float], window_s: float = 1.0):
+        if not rate_hz > 2.0 * band[1]:
+            raise ValueError(f"band power: the row rate {rate_hz:g} Hz must exceed twice the band's "
+                             f"upper edge ({band[1]:g} Hz)")
+        self.sos = sps.butter(2, tuple(band), btype="bandpass", fs=rate_hz, output="sos")
+        self.window = max(1, int(round(window_s * rate_hz)))
+        self.zi: np.ndarray | None = None
+        self.tail = np.zeros((0, n))
+        self.seen = 0
+
+    def push(self, rows: np.ndarray) -> np.ndarray:
+        """Band power (N, n), in the signals' units squared, at each new row of ``rows`` (N, n)."""
+        x = np.asarray(rows, dtype=float)
+        if len(x) == 0:
+            return np.zeros_like(x)
+        if self.zi is None:
+            self.zi = sps.sosfilt_zi(self.sos)[:, :, None] * x[0][None, None, :]
+        y, self.zi = sps.sosfilt(self.sos, x, axis=0, zi=self.zi)
+        buf = np.concatenate([self.tail, y * y])
+        csum = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(buf, axis=0)])
+        k = len(self.tail) + np.arange(len(x))  # index of each new sample in buf
+        count = np.minimum(self.window, self.seen + np.arange(len(x)) + 1)
+        power = (csum[k + 1] - csum[k + 1 - count]) / count[:, None]
+        self.seen += len(x)
+        self.tail = buf[-(self.window - 1):] if self.window > 1 else buf[:0]
+        return power
+
+
 def peak_to_peak(x: np.ndarray, fs: float, band: Sequence[float]) -> float:
     """Peak-to-peak amplitude of ``x`` band-passed to ``band`` (zero-phase Butterworth, order 4).
 

@@ -71,7 +71,7 @@ Controllers (registered on import):
   ``ForceDistribution.solve`` and ``BacksteppingLaw.step``.
 
 Both controllers also drive an arm with one of the two joints locked
-(``context.extras["locked_joints"]``, e.g. the shoulder of the elbow protocols): the ASMC then
+(``context.locked_joints``, e.g. the shoulder of the elbow protocols): the ASMC then
 runs on the free joint's row of eq. 2.1 with the locked angle fixed (``two_link.
 reduced_drift_and_gain``), and the GRG distributes that one moment.
 """
@@ -672,13 +672,13 @@ class _TwoLinkAsmc(Controller):
             raise ValueError(f"controller {self.name!r}: sample_time must be > 0, got {context.sample_time!r}")
         shoulder = str(p.get("shoulder_joint", _ARM26_SHOULDER))
         elbow = str(p.get("elbow_joint", _ARM26_ELBOW))
-        locked = dict(context.extras.get("locked_joints", {}))
+        locked = dict(context.locked_joints)
         for key, joint in (("shoulder_joint", shoulder), ("elbow_joint", elbow)):
             if joint not in context.joints and joint not in locked:
                 raise ValueError(
                     f"controller {self.name!r}: {key} {joint!r} is not a controlled joint; "
                     f"controlled: {', '.join(context.joints)} (the two-link ASMC needs both joints, or the other "
-                    "one locked: context.extras['locked_joints'])"
+                    "one locked: context.locked_joints)"
                 )
         if shoulder not in context.joints and elbow not in context.joints:
             raise ValueError(f"controller {self.name!r}: neither {shoulder!r} nor {elbow!r} is a controlled joint")
@@ -691,12 +691,12 @@ class _TwoLinkAsmc(Controller):
         n = len(self.model_joints)
         # reference/command order (context.joints) <-> model order (shoulder, elbow)
         self._ref_index = np.array([context.joints.index(j) for j in self.model_joints])
-        free = tuple(context.extras.get("free_joints", context.joints))
+        free = tuple(context.free_joints) if context.free_joints is not None else tuple(context.joints)
         missing = [j for j in self.model_joints if j not in free]
         if missing:
             raise ValueError(
                 f"controller {self.name!r}: joints {missing} are not in the observed free joints {free}; "
-                "set context.extras['free_joints'] to the order of Observation.q_all"
+                "set context.free_joints to the order of Observation.q_all"
             )
         self.free_joints = free
         self._state_index = np.array([free.index(j) for j in self.model_joints])

@@ -38,7 +38,14 @@ class ControllerContext:
         nominal: the controller's own nominal model description (an
             ``arm_models.arm26.Arm26Spec`` and muscle-model name for model-based controllers);
             never the plant's objects, so the plant may differ.
-        extras: anything else a specific controller documents it needs.
+        muscle_model: the plant's muscle model name (``thelen``, ``millard``).
+        free_joints: every free joint of the arm, in the order of ``Observation.q_all``
+            (``None``: the controlled joints).
+        locked_joints: each locked joint and its angle (rad).
+        timestep: the physics step (s), for controllers that predict the plant over it
+            (``None``: not given; a controller that needs it says so).
+        extras: controller-specific hooks a controller documents (e.g. the ASMC chain's
+            ``moment_arms`` and ``muscle_properties`` test doubles); the runner passes none.
     """
 
     joints: tuple[str, ...]
@@ -47,6 +54,9 @@ class ControllerContext:
     command_kind: str = "muscle"
     nominal: Any = None
     muscle_model: str = "thelen"
+    free_joints: tuple[str, ...] | None = None
+    locked_joints: Mapping[str, float] = field(default_factory=dict)
+    timestep: float | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
 
 

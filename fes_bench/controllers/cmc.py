@@ -616,11 +616,13 @@ class CMC(Controller):
         super().__init__(params, context)
         if context.command_kind != "muscle":
             raise ValueError("controller 'cmc': emits one excitation per muscle; remove controller.mapping")
-        step = float(context.extras.get("timestep", 0.001))
+        if context.timestep is None:
+            raise ValueError("controller 'cmc': needs the physics step (context.timestep) to predict the plant")
+        step = float(context.timestep)
         self.model = CMCModel(context, params, window_steps(context.sample_time, params.cmc_time_window, step))
-        free = tuple(context.extras.get("free_joints", self.model.free))
+        free = tuple(context.free_joints) if context.free_joints is not None else self.model.free
         if free != self.model.free:
-            raise ValueError(f"controller 'cmc': extras.free_joints {free} differ from the nominal model's {self.model.free}")
+            raise ValueError(f"controller 'cmc': context.free_joints {free} differ from the nominal model's {self.model.free}")
         self._rdd_prev: np.ndarray | None = None
         self.last: WindowSolution | None = None
         self._windows = 0

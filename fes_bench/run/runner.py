@@ -99,8 +99,9 @@ def make_controller(protocol: Protocol, engine: Engine) -> Controller:
         nominal=arm_spec(dataclasses.replace(protocol.model, muscles=MappingProxyType({}), bodies=MappingProxyType({})),
                          protocol.model.initial_posture.radians()),
         muscle_model=protocol.model.muscle_model,
-        extras={"free_joints": engine.joint_names, "timestep": engine.timestep,
-                "locked_joints": dict(engine.arm.spec.locked_joints)},
+        free_joints=tuple(engine.joint_names),
+        locked_joints=MappingProxyType(dict(engine.arm.spec.locked_joints)),
+        timestep=engine.timestep,
     )
     return cls(params, context)
 

@@ -37,10 +37,10 @@ import mujoco
 import numpy as np
 import pandas as pd
 import rerun as rr
-from scipy import signal
 
 from arm_models.arm26 import ARM26_JOINTS, CompiledArm, compile_model
 
+from fes_bench.analysis.metrics import TrailingBandPower
 from fes_bench.protocol.spec import Protocol, dump_protocol
 from fes_bench.run.runner import LiveRecord, RunObserver, RunResult
 from fes_bench.sinks._scene_kernel import scene_frames
@@ -57,10 +57,6 @@ FPS = 60.0
 #: bigger chunks (fewer calls; nobody waits for them).
 FLUSH_INTERVAL_S = 0.2
 SAVE_INTERVAL_S = 1.0
-#: Default tremor band (Hz; the sink uses the protocol's ``metrics.tremor_band_hz``, the band
-#: of the tremor metrics) and trailing window (s) of the sink's band power of each joint angle.
-TREMOR_BAND_HZ = (3.0, 12.0)
-BAND_POWER_WINDOW_S = 1.0
 #: Straight pieces drawn along a tendon's arc over a wrapping surface.
 ARC_SEGMENTS = 8
 #: How long ``close`` waits for a live viewer to take the last chunks (s).
@@ -353,45 +349,6 @@ def activation_colors(activation: np.ndarray) -> np.ndarray:
     return np.column_stack([rgb, np.full(len(a), 255.0)]).round().astype(np.uint8)
 
 
-# ---------------------------------------------------------------------------------- band power
-class BandPower:
-    """Trailing-window power of the tremor band of joint angles (deg^2), chunk by chunk.
-
-    The angle (deg) goes through a causal Butterworth band-pass (order 2 per edge, i.e. 4th
-    order, ``TREMOR_BAND_HZ``; the filter starts in steady state at the first angle, so the
-    initial posture is no step), then the squared output is averaged over the trailing
-    ``BAND_POWER_WINDOW_S`` (over the samples so far during the first window).
-    """
-
-    def __init__(self, rate_hz: float, n: int, band: tuple[float, float] = TREMOR_BAND_HZ,
-                 window_s: float = BAND_POWER_WINDOW_S):
-        if not rate_hz > 2.0 * band[1]:
-            raise ValueError(f"band power: the row rate {rate_hz:g} Hz must exceed twice the band's "
-                             f"upper edge ({band[1]:g} Hz)")
-        self.sos = signal.butter(2, band, btype="bandpass", fs=rate_hz, output="sos")
-        self.window = max(1, int(round(window_s * rate_hz)))
-        self.zi: np.ndarray | None = None
-        self.tail = np.zeros((0, n))
-        self.seen = 0
-
-    def push(self, angle_deg: np.ndarray) -> np.ndarray:
-        """Band power (N, n) deg^2 at each new row of ``angle_deg`` (N, n)."""
-        x = np.asarray(angle_deg, dtype=float)
-        if len(x) == 0:
-            return np.zeros_like(x)
-        if self.zi is None:
-            self.zi = signal.sosfilt_zi(self.sos)[:, :, None] * x[0][None, None, :]
-        y, self.zi = signal.sosfilt(self.sos, x, axis=0, zi=self.zi)
-        buf = np.concatenate([self.tail, y * y])
-        csum = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(buf, axis=0)])
-        k = len(self.tail) + np.arange(len(x))  # index of each new sample in buf
-        count = np.minimum(self.window, self.seen + np.arange(len(x)) + 1)
-        power = (csum[k + 1] - csum[k + 1 - count]) / count[:, None]
-        self.seen += len(x)
-        self.tail = buf[-(self.window - 1):] if self.window > 1 else buf[:0]
-        return power
-
-
 # ---------------------------------------------------------------------------------- sink
 class _FrameRecord:
     """A finished run's DataFrame seen as a record (``record_result``)."""
@@ -479,7 +436,7 @@ class RerunSink(RunObserver):
         self.max_force = np.array([float(spec.muscle_properties[m]["max_isometric_force"]) for m in self.muscles])
         self.scene = ArmScene(model, self.muscles)
         self.free_joints = self.scene.joints
-        self.band: BandPower | None = None
+        self.band: TrailingBandPower | None = None
         self.band_joints: tuple[str, ...] = ()
         lo, hi = protocol.metrics.tremor_band_hz
         self.band_hz: tuple[float, float] = (float(lo), float(hi))
@@ -566,7 +523,7 @@ class RerunSink(RunObserver):
             rec.send_columns(path, [tc], rr.Scalars.columns(scalars=np.degrees(ts[f"q.{j}"].to_numpy())))
         t = ts["time"].to_numpy()
         if self.band is not None and joints and len(t) > 1 and 1.0 / (t[1] - t[0]) > 2.0 * self.band_hz[1]:
-            band = BandPower(1.0 / float(t[1] - t[0]), len(joints), self.band_hz)
+            band = TrailingBandPower(1.0 / float(t[1] - t[0]), len(joints), self.band_hz)
             power = band.push(np.degrees(np.column_stack([ts[f"q.{j}"].to_numpy() for j in joints])))
             rec.log(f"{BAND_POWER_PATH}/{part}", rr.SeriesLines(names=[f"{j} ({name})" for j in joints],
                                                                 colors=[COMPANION_COLOR] * len(joints)), static=True)
@@ -635,7 +592,7 @@ class RerunSink(RunObserver):
         extra: list[tuple[str, str]] = []
         rate = 1.0 / (self.row_dt * self.decimation)
         if self.band_joints and rate > 2.0 * self.band_hz[1]:
-            self.band = BandPower(rate, len(self.band_joints), self.band_hz)
+            self.band = TrailingBandPower(rate, len(self.band_joints), self.band_hz)
             rec.log(f"{BAND_POWER_PATH}/run", rr.SeriesLines(names=list(self.band_joints)), static=True)
             lo, hi = self.band_hz
             extra.append((BAND_POWER_PATH, f"tremor band power {lo:g}-{hi:g} Hz (deg^2)"))

@@ -77,7 +77,7 @@ def muscle_context(sample_time: float = 1e-3, moment_arms=None) -> ControllerCon
     geometry = MomentArms(default_spec()) if moment_arms is None else moment_arms
     return ControllerContext(
         joints=ARM26_JOINTS, muscles=ARM26_MUSCLES, sample_time=sample_time, command_kind="muscle",
-        extras={"free_joints": ARM26_JOINTS, "moment_arms": geometry.at, "muscle_properties": arm26_properties()},
+        free_joints=ARM26_JOINTS, extras={"moment_arms": geometry.at, "muscle_properties": arm26_properties()},
     )
 
 

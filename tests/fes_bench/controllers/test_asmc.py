@@ -273,7 +273,7 @@ def test_torque_commands_follow_context_joint_order() -> None:
     u = forward.compute(obs, ref)
     flipped = ARM26_JOINTS[::-1]
     backward = AsmcTorqueController({}, ControllerContext(
-        joints=flipped, muscles=(), sample_time=1e-3, command_kind="joint", extras={"free_joints": ARM26_JOINTS}))
+        joints=flipped, muscles=(), sample_time=1e-3, command_kind="joint", free_joints=ARM26_JOINTS))
     ref_flipped = ReferenceSample(ref.r[::-1], ref.rdot[::-1], ref.rddot[::-1])
     backward.reset(obs, ref_flipped)
     np.testing.assert_allclose(backward.compute(obs, ref_flipped), u[::-1], rtol=1e-14)
@@ -375,5 +375,5 @@ def test_nominal_muscles_default_to_the_arm26_osim() -> None:
     ctx = muscle_context()
     extras = {k: v for k, v in ctx.extras.items() if k != "muscle_properties"}
     bare = AsmcController({}, ControllerContext(joints=ctx.joints, muscles=ctx.muscles, sample_time=1e-3,
-                                                extras=extras))
+                                                free_joints=ctx.free_joints, extras=extras))
     np.testing.assert_array_equal(bare.law.muscles.params, AsmcController({}, ctx).law.muscles.params)

@@ -48,7 +48,7 @@ def _controller(**params: object):
     """A ``cmc`` controller on the default Arm26 (both joints free, Thelen muscles)."""
     context = ControllerContext(
         joints=ARM26_JOINTS, muscles=ARM26_MUSCLES, sample_time=WINDOW, nominal=default_spec(),
-        muscle_model="thelen", extras={"timestep": STEP, "free_joints": ARM26_JOINTS, "locked_joints": {}},
+        muscle_model="thelen", timestep=STEP, free_joints=ARM26_JOINTS, locked_joints={},
     )
     return CONTROLLERS["cmc"](CMCParams(**params), context)
 

@@ -23,11 +23,11 @@ from scipy import signal
 
 from arm_models.arm26 import ARM26_MUSCLES, compile_model, default_spec
 from fes_bench.cli import main
+from fes_bench.analysis.metrics import TrailingBandPower
 from fes_bench.run.load import load_protocol
 from fes_bench.run.runner import RunResult
 from fes_bench.run.protocol_run import run_protocol
 from fes_bench.sinks.rerun import (
-    BandPower,
     RerunMode,
     RerunSink,
     ArmScene,
@@ -262,11 +262,11 @@ def test_band_power_of_a_sine():
     fs, amp = 1000.0, 2.0
     t = np.arange(0, 4.0, 1 / fs)
     x = np.column_stack([amp * np.sin(2 * np.pi * 5.0 * t) + 90.0, amp * np.sin(2 * np.pi * 0.5 * t)])
-    whole = BandPower(fs, 2).push(x)
-    chunks = BandPower(fs, 2)
+    whole = TrailingBandPower(fs, 2, (3.0, 12.0)).push(x)
+    chunks = TrailingBandPower(fs, 2, (3.0, 12.0))
     pieces = np.concatenate([chunks.push(p) for p in np.array_split(x, 37)])
     np.testing.assert_allclose(pieces, whole, rtol=1e-12, atol=1e-12)  # state carried across chunks
-    _, h = signal.sosfreqz(BandPower(fs, 1).sos, worN=[5.0, 0.5], fs=fs)
+    _, h = signal.sosfreqz(TrailingBandPower(fs, 1, (3.0, 12.0)).sos, worN=[5.0, 0.5], fs=fs)
     late = t >= 2.0  # window full and filter transient gone (poles decay in < 0.5 s)
     # 1 s windows hold whole 5 Hz cycles: mean of sin^2 is 1/2 up to the leftover transient
     np.testing.assert_allclose(whole[late, 0], amp**2 / 2 * abs(h[0]) ** 2, rtol=2e-3)

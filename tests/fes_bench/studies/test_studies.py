@@ -494,7 +494,7 @@ def test_record_worst_writes_rerun_recordings(local_run, tmp_path):
 
 
 def test_shipped_studies_load_and_share_their_patients():
-    protocols = Path(__file__).resolve().parents[2] / "protocols"
+    protocols = Path(__file__).resolve().parents[3] / "protocols"
     elbow = load_study(protocols / "study_predictor_elbow.yaml")
     tremor = load_study(protocols / "study_tremor.yaml")
     assert elbow.runs == 200 and len(elbow.dimensions) == 6 * 3 + 2

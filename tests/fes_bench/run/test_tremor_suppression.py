@@ -29,7 +29,7 @@ from fes_bench.analysis.metrics import band_power
 from fes_bench.run.runner import RunResult
 from fes_bench.run.protocol_run import run_protocol
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 ELBOW = "r_elbow_flex"
 SHORT = ["simulation.duration=6.0", "voluntary.hold_samples_hz=0.5"]
 

@@ -18,7 +18,7 @@ import yaml
 
 from fes_bench.cli import main
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 FILES = sorted((ROOT / "protocols").rglob("*.yaml"))
 
 

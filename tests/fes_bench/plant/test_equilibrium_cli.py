@@ -15,7 +15,7 @@ import pytest
 
 from fes_bench.cli import main
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[2] / "data"
 F0 = {"TRIlong": 798.52, "TRIlat": 624.3, "TRImed": 624.3, "BIClong": 624.3, "BICshort": 435.56, "BRA": 987.26}
 
 

@@ -16,7 +16,7 @@ from fes_bench.run.load import load_protocol
 from fes_bench.run.results import write_run
 from fes_bench.run.protocol_run import run_protocol
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 PROTOCOLS = sorted(p for p in (ROOT / "protocols").rglob("*.yaml") if not p.name.startswith("study_"))
 
 

@@ -23,7 +23,7 @@ from fes_bench.analysis.compare import to_fes_bench_names
 from fes_bench.run.load import load_protocol, protocol_from_tree
 from fes_bench.run.protocol_run import run_protocol
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 DATA = ROOT / "tests" / "data"
 EXTRA = DATA / "opensim_extra"
 MUSCLES = ("TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA")

@@ -23,7 +23,7 @@ from fes_bench.plant.geometry import (
     postures_from_table,
 )
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[2] / "data"
 
 
 @pytest.fixture(scope="module")
