@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from fes_bench.protocol.spec import SensorConfig
+from fes_bench.protocol.spec import SensorConfig, steps_per_period
 
 
 class AngleSensor:
@@ -31,7 +31,7 @@ class AngleSensor:
     def __init__(self, config: SensorConfig, n: int, timestep: float, nsteps: int, default_rate_hz: float,
                  rng: np.random.Generator):
         rate = config.rate_hz or default_rate_hz
-        self.every = max(1, int(round(1.0 / rate / timestep)))
+        self.every = steps_per_period(rate, timestep)
         self.delay_steps = int(round(config.delay / timestep))
         scale = math.radians(1.0) if config.units == "deg" else 1.0
         self.noise_std = config.noise_std * scale

@@ -33,6 +33,21 @@ from fes_bench.protocol.voluntary import VoluntaryConfig
 ANGLE_UNITS = ("deg", "rad")
 
 
+def period_in_steps(rate_hz: float, timestep: float) -> float:
+    """A sampler's period in physics steps (whole for a valid protocol: ``check_protocol``)."""
+    return 1.0 / rate_hz / timestep
+
+
+def steps_per_period(rate_hz: float, timestep: float) -> int:
+    """Physics steps per period of a ``rate_hz`` sampler (the controller's, the sensor's)."""
+    return max(1, int(round(period_in_steps(rate_hz, timestep))))
+
+
+def _whole_period(rate_hz: float, timestep: float) -> bool:
+    ratio = period_in_steps(rate_hz, timestep)
+    return ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) <= 1e-6 * max(1.0, ratio)
+
+
 def to_radians(value: float, units: str) -> float:
     return math.radians(value) if units == "deg" else float(value)
 
@@ -542,11 +557,9 @@ def check_protocol(p: Protocol, problems: Problems) -> None:
             problems.add(join(f"reference.{j}.signal", sub), msg)
 
     c = p.controller
-    period = 1.0 / c.rate_hz if c.rate_hz > 0 else 0.0
-    ratio = period / p.simulation.timestep if p.simulation.timestep > 0 else 0
-    if c.rate_hz > 0 and (ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio)):
-        problems.add("controller.rate_hz", f"period {period:.6g} s must be a whole multiple of the physics step "
-                                           f"simulation.timestep = {p.simulation.timestep:g} s")
+    if c.rate_hz > 0 and p.simulation.timestep > 0 and not _whole_period(c.rate_hz, p.simulation.timestep):
+        problems.add("controller.rate_hz", f"period {1.0 / c.rate_hz:.6g} s must be a whole multiple of the physics "
+                                           f"step simulation.timestep = {p.simulation.timestep:g} s")
     for j, mp in c.mapping.items():
         if j not in free:
             problems.add(f"controller.mapping.{j}", f"not a free joint; free joints: {', '.join(free)}")
@@ -556,8 +569,7 @@ def check_protocol(p: Protocol, problems: Problems) -> None:
                     problems.add(f"controller.mapping.{j}.{group}[{i}]", f"unknown muscle {mus!r}; muscles: {', '.join(ARM26_MUSCLES)}")
     s = p.sensors
     if s.rate_hz is not None and s.rate_hz > 0:
-        sp = 1.0 / s.rate_hz / p.simulation.timestep
-        if abs(sp - round(sp)) > 1e-6 * max(1.0, sp) or sp < 1 - 1e-9:
+        if not _whole_period(s.rate_hz, p.simulation.timestep):
             problems.add("sensors.rate_hz", "period must be a whole multiple of simulation.timestep")
     d = s.delay / p.simulation.timestep
     if abs(d - round(d)) > 1e-6 * max(1.0, d):

@@ -30,7 +30,7 @@ from fes_bench.run.kernels import combine_advance
 @numba.njit(cache=True, nogil=True)
 def predictor_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
                       r, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
-                      addr, idx, params, state, no_torque, h, t, out, limits, meas_log, qadr):
+                      addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr):
     """Periods ``k0, k0 + every, ... < k1`` of a predictor-controlled run.
 
     Returns ``(status, steps, index, k, t, applied_cmd)``: on a divergence, the period ``k`` that
@@ -48,7 +48,7 @@ def predictor_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_in
         cmd = cstate[command_index]
         status, steps, index, applied_cmd = combine_advance(
             mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
-            addr, idx, params, state, no_torque, h, t, out, limits, y, meas_log)
+            addr, idx, params, state, torque, tremor_torque, False, h, t, out, limits, y, meas_log)
         if status != 0:
             return status, steps, index, k, t, applied_cmd
         t += steps * h

@@ -65,11 +65,21 @@ def combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_
 
 @numba.njit(cache=True, nogil=True)
 def combine_advance(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
-                     addr, idx, params, state, no_torque, h, t0, out, limits, y, meas_log):
-    """``combine`` then the engine's ``_advance`` over the period, in one compiled call."""
+                    addr, idx, params, state, torque, tremor_torque, command_torque, h, t0, out, limits, y, meas_log):
+    """One controller period: ``combine``, the measurement logged, the motor torques (the
+    tremor torque plus, with ``command_torque``, the applied command: a torque-driven arm), then
+    the engine's ``advance_steps`` over the period's ``n`` steps, in one compiled call.
+
+    ``torque`` and ``tremor_torque`` are (steps + 1, motors) N m, zero columns without motors.
+    Returns ``(status, steps, index, applied_cmd)`` (``Engine.finish_advance`` takes the first three).
+    """
     applied_cmd = combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
     for row in range(k, stop):
         meas_log[row, :] = y
-    status, steps, index = advance_steps(addr, idx, params, state, applied[k:stop], no_torque, n, h, t0, out, k,
-                                           limits, 1)
+    if command_torque:
+        for row in range(k, stop):
+            for c in range(torque.shape[1]):
+                torque[row, c] = tremor_torque[row, c] + applied_cmd[c]
+    status, steps, index = advance_steps(addr, idx, params, state, applied[k:stop], torque[k:stop], n, h, t0, out, k,
+                                         limits, 1)
     return status, steps, index, applied_cmd

@@ -21,7 +21,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import pandas as pd
 
-from fes_bench.protocol.spec import Protocol
+from fes_bench.protocol.spec import Protocol, steps_per_period
 from fes_bench.controllers import CONTROLLERS, Controller, ControllerContext, Observation, ReferenceSample
 from fes_bench.controllers.base import OBSERVES_FULL_STATE
 from fes_bench.drives.voluntary import VoluntaryDrive
@@ -31,7 +31,7 @@ from fes_bench.plant.build import arm_spec, build_engine
 from fes_bench.plant.sensors import AngleSensor
 from fes_bench.run.compiled_loops import compiled_loop
 from fes_bench.run.load import controller_params, protocol_from_tree
-from fes_bench.run.kernels import MODE_JOINT, MODE_MUSCLE, MODE_OPEN_LOOP, MODE_OTHER, combine, combine_advance
+from fes_bench.run.kernels import MODE_JOINT, MODE_MUSCLE, MODE_OPEN_LOOP, MODE_OTHER, combine_advance
 
 #: Controller internals recorded as top-level columns (not under ``controller.<name>``).
 TOP_LEVEL_INTERNALS = ("reference_model.", "prediction.")
@@ -172,6 +172,226 @@ class _Drives:
             self.voluntary = VoluntaryDrive(protocol.voluntary, protocol, engine, t)
 
 
+class Simulation:
+    """One run of a protocol, in the manner of dm_control's ``Environment``: everything is built
+    once (engine, controller and its context, drives, sensor, logs, the periods), then the run
+    is one loop of ``period(k)``: measure, command, drives, combine, advance, record.
+
+    ``period`` is the only stepping path. When nothing in Python takes part in a period (the
+    controller offers a compiled step, the sensor is ideal, no voluntary drive or open-loop or
+    torque input, output feedback), every period after the first runs in the controller's
+    compiled loop (``fes_bench.run.compiled_loops``): the same operations in the same order,
+    compiled, so the results are identical bit for bit.
+    """
+
+    def __init__(self, protocol: Protocol, progress: Callable[[float], None] | None = None,
+                 observer: "RunObserver | None" = None):
+        self.wall0 = time.perf_counter()
+        self.protocol, self.progress, self.observer = protocol, progress, observer
+        engine, self.arm = build_engine(protocol)
+        self.engine = engine
+        sim = protocol.simulation
+        h = self.h = engine.timestep
+        nsteps = self.nsteps = sim.steps
+        t = self.t = np.arange(nsteps + 1) * h
+        # Independent streams per component, so changing one (e.g. the sensor) leaves the others
+        # (e.g. the tremor) as they were for the same seed.
+        rng_tremor, rng_sensor, _ = (np.random.default_rng(s) for s in np.random.SeedSequence(sim.seed).spawn(3))
+        joints = self.joints = protocol.controlled_joints
+        muscles = engine.muscle_names
+        nm = len(muscles)
+
+        controller = self.controller = make_controller(protocol, engine)
+        ctrl_kind = self.ctrl_kind = controller.context.command_kind
+        self.observes_full = (controller.observes == OBSERVES_FULL_STATE
+                              or protocol.controller.observes == OBSERVES_FULL_STATE)
+        self.every = steps_per_period(protocol.controller.rate_hz, h)
+        self.r, self.rd, self.rdd = reference_arrays(protocol, joints, t)
+        self.pos, self.neg = mapping_matrices(protocol, joints, muscles)
+        drives = self.drives = _Drives(protocol, engine, t, rng_tremor)
+        self.sensor = AngleSensor(protocol.sensors, len(joints), h, nsteps, protocol.controller.rate_hz, rng_sensor)
+
+        # Initial state.
+        posture = protocol.model.initial_posture
+        q0 = posture.radians()
+        qd0 = posture.speeds_radians()
+        init = protocol.model.initial_activation
+        u0 = np.clip(drives.baseline + drives.tremor[0], 0.0, 1.0)
+        self.open_loop_cmd = controller.precompute(t)
+        if self.open_loop_cmd is not None:
+            if ctrl_kind == "muscle":
+                u0 = np.clip(u0 + self.open_loop_cmd[0], 0.0, 1.0)
+            if drives.voluntary is None:
+                # nothing feeds back: one compiled call for the whole run (0.1 s chunks when a live
+                # observer wants rows as they come)
+                self.every = max(nsteps, 1) if observer is None else max(1, int(round(0.1 / h)))
+        if isinstance(init, str):
+            a0 = u0.copy()
+        elif isinstance(init, Mapping):
+            a0 = np.array([float(init.get(m, u0[i])) for i, m in enumerate(muscles)])
+        else:
+            a0 = np.full(nm, float(init))
+        engine.reset({j: q0.get(j, 0.0) for j in engine.joint_names},
+                     {j: qd0.get(j, 0.0) for j in engine.joint_names}, a0 if nm else 0.0)
+
+        jidx = np.array([engine.joint_names.index(j) for j in joints], dtype=np.int64)
+        self.out = out = np.empty((nsteps + 1, len(engine.columns)))
+        ncmd = len(controller.command_names)
+        self.cmd_log = np.zeros((nsteps + 1, ncmd))
+        self.fes_log = np.zeros((nsteps + 1, nm))
+        self.vol_log = np.zeros((nsteps + 1, nm))
+        self.meas_log = np.zeros((nsteps + 1, len(joints)))
+        self.internals: dict[str, np.ndarray] = {}
+        self.internal_log: np.ndarray | None = None
+        motors = engine.motor_names
+        if drives.tremor_torque.any() and not motors:
+            raise ValueError("a torque tremor needs a torque-actuated model (model.actuation: torque)")
+        self.applied_cmd = np.zeros(ncmd)
+        # Patient drives that do not depend on the state, per physics step.
+        self.passive = drives.baseline + drives.tremor
+        if self.open_loop_cmd is not None and ctrl_kind == "muscle":
+            self.passive = self.passive + self.open_loop_cmd
+        self.requested = self.passive.copy()  # the voluntary and FES terms are added period by period
+        self.applied = np.empty_like(self.requested)
+        # Motor torques per physics step (no columns without motors): the tremor torque, to which
+        # a controller of a torque-driven arm adds its command.
+        self.torque = np.zeros((nsteps + 1, len(motors)))
+        for c, j in enumerate(motors):
+            self.torque[:, c] = drives.tremor_torque[:, engine.joint_names.index(j)]
+        self.tremor_torque = self.torque.copy()
+        self.command_torque = self.open_loop_cmd is None and protocol.model.actuation == "torque"
+        joint_to_muscles = ctrl_kind == "joint" and protocol.model.actuation == "muscles"
+        self.mode = MODE_JOINT if joint_to_muscles else (MODE_MUSCLE if ctrl_kind == "muscle" else MODE_OTHER)
+        if self.open_loop_cmd is not None:
+            self.mode = MODE_OPEN_LOOP
+
+        self.logs = _Logs(out, self.r, self.cmd_log, self.fes_log, self.vol_log, self.requested, drives.tremor,
+                          drives.baseline, self.meas_log, self.internals)
+        self.live = LiveRecord(protocol, engine, controller, joints, self.logs)
+        if observer is not None:
+            observer.start(protocol, self.arm, self.live)
+        self.history = _TrueAngles(out, 1 + jidx, engine, jidx)  # q columns start after time
+        self.report_every = max(1, nsteps // 200)
+        self.qadr_ctrl = engine._qadr[jidx]
+        self.zeros_m = np.zeros(nm)
+        self.kargs = engine.kernel_arguments()
+        # load the fused kernel before the clock runs
+        combine_advance(self.mode, np.zeros(ncmd), self.pos, self.neg, self.passive, self.zeros_m, self.requested,
+                        self.applied, self.cmd_log, self.fes_log, 0, 0, 0, *self.kargs[:4], self.torque,
+                        self.tremor_torque, False, h, engine.time, out, self.kargs[5], np.zeros(len(joints)),
+                        self.meas_log)
+        self.times = t.tolist()
+        self.compilable = (self.open_loop_cmd is None and not motors and drives.voluntary is None
+                           and self.sensor.ideal and not self.observes_full)
+
+    # ------------------------------------------------------------------ the stepping path
+    def period(self, k: int) -> None:
+        """Controller period starting at physics step ``k``: measure, command, drives, combine,
+        advance the physics over the period, record."""
+        engine, ctrl = self.engine, self.controller
+        self.history.now = k
+        n = min(self.every, self.nsteps - k)
+        stop = k + n + 1 if k + n == self.nsteps else k + n
+        y = engine.data.qpos[self.qadr_ctrl] if self.sensor.ideal else self.sensor.measure(self.history, k)
+        if self.observes_full:
+            applied = self.applied
+            obs = Observation(self.times[k], y, self.applied_cmd, q_all=engine.q, qdot_all=engine.qdot,
+                              activation=engine.activation.copy(), fiber_length=engine.fiber_length.copy(),
+                              tendon_force=engine.tendon_force.copy(),
+                              excitation=applied[k - 1].copy() if k else applied[0].copy())
+        else:
+            # applied_cmd is a fresh array every period (never written in place): no copy
+            obs = Observation(self.times[k], y, self.applied_cmd)
+        ref = ReferenceSample(self.r[k], self.rd[k], self.rdd[k])
+        if k == 0:
+            ctrl.reset(obs, ref)
+        vol = self.zeros_m
+        if self.drives.voluntary is not None:
+            vol = self.drives.voluntary.excitation(k, self.history, engine)
+            self.vol_log[k:stop] = vol
+        if self.open_loop_cmd is not None:
+            self.cmd_log[k:stop] = self.open_loop_cmd[k:stop]
+            if self.ctrl_kind == "muscle":
+                self.fes_log[k:stop] = self.open_loop_cmd[k:stop]
+            cmd = self.zeros_m
+        else:
+            cmd = np.asarray(ctrl.compute(obs, ref), dtype=np.float64)
+        ka = self.kargs
+        status, steps, index, self.applied_cmd = combine_advance(
+            self.mode, cmd, self.pos, self.neg, self.passive, vol, self.requested, self.applied, self.cmd_log,
+            self.fes_log, k, stop, n, ka[0], ka[1], ka[2], ka[3], self.torque, self.tremor_torque,
+            self.command_torque, self.h, engine.time, self.out, ka[5], y, self.meas_log)
+        engine.finish_advance(steps, status, index)
+        self._record_internals(k, stop)
+        self.report(k, stop, (k // self.every) % self.report_every == 0)
+
+    def _record_internals(self, k: int, stop: int) -> None:
+        if self.internal_log is None:
+            names = tuple(self.controller.internal_names())
+            self.internal_log = np.full((self.nsteps + 1, len(names)), np.nan)
+            for i, key in enumerate(names):
+                self.internals[key] = self.internal_log[:, i]
+        if self.internal_log.shape[1]:
+            self.internal_log[k:stop] = self.controller.internal_values()
+
+    def report(self, k_done: int, rows: int, tick: bool = True) -> None:
+        """Rows below ``rows`` are recorded: tell the live observer; the progress bar on ``tick``."""
+        if self.progress is not None and tick:
+            self.progress(k_done / self.nsteps)
+        if self.observer is not None:
+            self.live.rows_done = rows
+            self.observer.update(self.live)
+
+    def _compiled_rest(self) -> bool:
+        """After the first period: every later one in the controller's compiled loop, if it has
+        one (``period``'s operations, compiled). True when it ran them."""
+        if not self.compilable:
+            return False
+        step = self.controller.compiled_step()
+        loop = compiled_loop(step.kernel) if step is not None else None
+        if loop is None or step.internal_index.shape[0] != self.internal_log.shape[1]:
+            return False
+        ka = self.kargs
+        chunk = self.nsteps if self.progress is None and self.observer is None else self.every * self.report_every
+        _compiled_periods(
+            loop, step, self.engine, self.times, self.nsteps, self.every, chunk,
+            (step.state, step.ints, step.blob, step.metrics, step.command_index, step.internal_index,
+             self.internal_log, self.r),
+            (self.mode, self.pos, self.neg, self.passive, self.zeros_m, self.requested, self.applied, self.cmd_log,
+             self.fes_log, ka[0], ka[1], ka[2], ka[3], self.torque, self.tremor_torque, self.h),
+            (self.out, ka[5], self.meas_log, self.qadr_ctrl), self.applied_cmd, self.report)
+        return True
+
+    def run(self) -> RunResult:
+        """Every period, then the time series, metrics and run info."""
+        loop0 = time.perf_counter()
+        for k in range(0, self.nsteps, self.every):
+            self.period(k)
+            if k == 0 and self._compiled_rest():
+                break
+        loop_wall = time.perf_counter() - loop0
+        wall = time.perf_counter() - self.wall0
+        if self.progress is not None:
+            self.progress(1.0)
+        protocol, controller, t = self.protocol, self.controller, self.t
+        df = assemble(protocol, self.engine, controller, self.joints, self.logs)
+        metrics = compute_metrics(protocol, df, controller, self.joints, self.engine.muscle_names)
+        info = {
+            "wall_time_s": wall,
+            "setup_time_s": wall - loop_wall,
+            "simulation_wall_time_s": loop_wall,
+            "simulated_time_s": float(t[-1]),
+            # simulated seconds per wall second of the simulation loop (model compiled, muscles
+            # equilibrated and numba kernels loaded beforehand)
+            "real_time_factor": float(t[-1] / loop_wall) if loop_wall > 0 else math.inf,
+            "seed": protocol.simulation.seed,
+            "physics_steps": self.nsteps,
+            "controller": controller.name,
+            "controller_observes": "full_state" if self.observes_full else "joint_angle",
+        }
+        return RunResult(protocol, df, metrics, info)
+
+
 def simulate(protocol: Protocol, progress: Callable[[float], None] | None = None,
              observer: "RunObserver | None" = None) -> RunResult:
     """Simulate ``protocol`` once; returns the recorded time series, metrics and run info.
@@ -180,206 +400,7 @@ def simulate(protocol: Protocol, progress: Callable[[float], None] | None = None
     recorded (its ``finish`` is the caller's: ``fes_bench.run.protocol_run.run_protocol``
     adds the no-FES twin first).
     """
-    wall0 = time.perf_counter()
-    engine, arm = build_engine(protocol)
-    sim = protocol.simulation
-    h = engine.timestep
-    nsteps = sim.steps
-    t = np.arange(nsteps + 1) * h
-    # Independent streams per component, so changing one (e.g. the sensor) leaves the others
-    # (e.g. the tremor) as they were for the same seed.
-    rng_tremor, rng_sensor, rng_controller = (np.random.default_rng(s) for s in np.random.SeedSequence(sim.seed).spawn(3))
-    joints = protocol.controlled_joints
-    muscles = engine.muscle_names
-    nm = len(muscles)
-
-    controller = make_controller(protocol, engine)
-    ctrl_kind = controller.context.command_kind
-    observes_full = controller.observes == OBSERVES_FULL_STATE or protocol.controller.observes == OBSERVES_FULL_STATE
-    every = int(round(controller.context.sample_time / h))
-    r, rd, rdd = reference_arrays(protocol, joints, t)
-    pos, neg = mapping_matrices(protocol, joints, muscles)
-    drives = _Drives(protocol, engine, t, rng_tremor)
-    sensor = AngleSensor(protocol.sensors, len(joints), h, nsteps, protocol.controller.rate_hz, rng_sensor)
-
-    # Initial state.
-    posture = protocol.model.initial_posture
-    q0 = posture.radians()
-    qd0 = posture.speeds_radians()
-    init = protocol.model.initial_activation
-    u0 = np.clip(drives.baseline + drives.tremor[0], 0.0, 1.0)
-    open_loop_cmd = controller.precompute(t)
-    if open_loop_cmd is not None:
-        if ctrl_kind == "muscle":
-            u0 = np.clip(u0 + open_loop_cmd[0], 0.0, 1.0)
-        if drives.voluntary is None:
-            # nothing feeds back: one compiled call for the whole run (0.1 s chunks when a live
-            # observer wants rows as they come)
-            every = max(nsteps, 1) if observer is None else max(1, int(round(0.1 / h)))
-    if isinstance(init, str):
-        a0 = u0.copy()
-    elif isinstance(init, Mapping):
-        a0 = np.array([float(init.get(m, u0[i])) for i, m in enumerate(muscles)])
-    else:
-        a0 = np.full(nm, float(init))
-    engine.reset({j: q0.get(j, 0.0) for j in engine.joint_names},
-                 {j: qd0.get(j, 0.0) for j in engine.joint_names}, a0 if nm else 0.0)
-
-    jidx = np.array([engine.joint_names.index(j) for j in joints], dtype=np.int64)
-    qcols = 1 + jidx  # q columns start after time
-    out = np.empty((nsteps + 1, len(engine.columns)))
-    ncmd = len(controller.command_names)
-    cmd_log = np.zeros((nsteps + 1, ncmd))
-    fes_log = np.zeros((nsteps + 1, nm))
-    vol_log = np.zeros((nsteps + 1, nm))
-    meas_log = np.zeros((nsteps + 1, len(joints)))
-    internals: dict[str, np.ndarray] = {}
-    torque_cols = len(engine.motor_names)
-    if drives.tremor_torque.any() and not torque_cols:
-        raise ValueError("a torque tremor needs a torque-actuated model (model.actuation: torque)")
-    applied_cmd = np.zeros(ncmd)
-    # Patient drives that do not depend on the state, per physics step.
-    passive = drives.baseline + drives.tremor
-    if open_loop_cmd is not None and ctrl_kind == "muscle":
-        passive = passive + open_loop_cmd
-    requested = passive.copy()  # the voluntary and FES terms are added period by period
-    applied = np.empty_like(requested)
-    torque = None
-    if torque_cols:
-        torque = np.zeros((nsteps + 1, torque_cols))
-        for c, j in enumerate(engine.motor_names):
-            torque[:, c] = drives.tremor_torque[:, engine.joint_names.index(j)]
-        tremor_torque = torque.copy()
-    joint_to_muscles = ctrl_kind == "joint" and protocol.model.actuation == "muscles"
-
-    logs = _Logs(out, r, cmd_log, fes_log, vol_log, requested, drives.tremor, drives.baseline, meas_log, internals)
-    live = LiveRecord(protocol, engine, controller, joints, logs)
-    if observer is not None:
-        observer.start(protocol, arm, live)
-    history = _TrueAngles(out, qcols, engine, jidx)
-    report_every = max(1, nsteps // 200)
-    full = None
-    int_state: dict[str, Any] = {}
-
-    def _record_internals(ctrl: Controller, k: int, stop: int) -> None:
-        log = int_state.get("log")
-        if log is None:
-            names = tuple(ctrl.internal_names())
-            log = int_state["log"] = np.full((nsteps + 1, len(names)), np.nan)
-            for i, key in enumerate(names):
-                internals[key] = log[:, i]
-        if log.shape[1]:
-            log[k:stop] = ctrl.internal_values()
-
-    def report(k_done: int, rows: int, tick: bool = True) -> None:
-        """Rows below ``rows`` are recorded: tell the live observer; the progress bar on ``tick``."""
-        if progress is not None and tick:
-            progress(k_done / nsteps)
-        if observer is not None:
-            live.rows_done = rows
-            observer.update(live)
-
-    qadr_ctrl = engine._qadr[jidx]
-    ideal_sensor = sensor.ideal
-    data_qpos = engine.data.qpos
-    mode = MODE_JOINT if joint_to_muscles else (MODE_MUSCLE if ctrl_kind == "muscle" else MODE_OTHER)
-    zeros_m = np.zeros(nm)
-    kargs = engine.kernel_arguments()
-    ka0, ka1, ka2, ka3, ka4, ka5 = kargs
-    if open_loop_cmd is None and torque is None:  # load the fused kernel before the clock runs
-        combine_advance(mode, np.zeros(ncmd), pos, neg, passive, zeros_m, requested, applied, cmd_log, fes_log,
-                         0, 0, 0, *kargs[:5], h, engine.time, out, kargs[5], np.zeros(len(joints)), meas_log)
-    times = t.tolist()
-
-    # Periods after the first may run as one compiled loop when nothing in Python takes part
-    # (the controller offers a compiled step; ideal sensor; no voluntary, open-loop or torque
-    # drive; an output-feedback controller).
-    compilable = (open_loop_cmd is None and torque is None and drives.voluntary is None and ideal_sensor
-                  and not observes_full)
-    advance = combine_advance
-    compute = controller.compute
-    loop0 = time.perf_counter()
-    for k in range(0, nsteps, every):
-        history.now = k
-        n = min(every, nsteps - k)
-        stop = k + n + 1 if k + n == nsteps else k + n
-        y = data_qpos[qadr_ctrl] if ideal_sensor else sensor.measure(history, k)
-        if observes_full:
-            full = dict(q_all=engine.q, qdot_all=engine.qdot, activation=engine.activation.copy(),
-                        fiber_length=engine.fiber_length.copy(), tendon_force=engine.tendon_force.copy(),
-                        excitation=applied[k - 1].copy() if k else applied[0].copy())
-            obs = Observation(times[k], y, applied_cmd, **full)
-        else:
-            # applied_cmd is a fresh array every period (never written in place): no copy
-            obs = Observation(times[k], y, applied_cmd)
-        ref = ReferenceSample(r[k], rd[k], rdd[k])
-        if k == 0:
-            controller.reset(obs, ref)
-        vol = zeros_m
-        if drives.voluntary is not None:
-            vol = drives.voluntary.excitation(k, history, engine)
-            vol_log[k:stop] = vol
-        if open_loop_cmd is not None:
-            cmd_log[k:stop] = open_loop_cmd[k:stop]
-            if ctrl_kind == "muscle":
-                fes_log[k:stop] = open_loop_cmd[k:stop]
-            combine(MODE_OPEN_LOOP, zeros_m, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
-        elif torque is None:
-            # fast path: drive combination, logging and the physics steps in one compiled call
-            cmd = np.asarray(compute(obs, ref), dtype=np.float64)
-            status, steps, index, applied_cmd = advance(
-                mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
-                ka0, ka1, ka2, ka3, ka4, h, engine.time, out, ka5, y, meas_log)
-            engine.finish_advance(steps, status, index)
-            _record_internals(controller, k, stop)
-            report(k, stop, (k // every) % report_every == 0)
-            step = controller.compiled_step() if k == 0 and compilable else None
-            loop = compiled_loop(step.kernel) if step is not None else None
-            if loop is not None and step.internal_index.shape[0] == int_state["log"].shape[1]:
-                # every later period in one compiled loop (chunks when someone watches)
-                _compiled_periods(
-                    loop, step, engine, times, nsteps, every,
-                    nsteps if progress is None and observer is None else every * report_every,
-                    (step.state, step.ints, step.blob, step.metrics, step.command_index, step.internal_index,
-                     int_state["log"], r),
-                    (mode, pos, neg, passive, zeros_m, requested, applied, cmd_log, fes_log, ka0, ka1, ka2, ka3,
-                     ka4, h),
-                    (out, ka5, meas_log, qadr_ctrl), applied_cmd, report)
-                break
-            continue
-        else:
-            cmd = np.asarray(controller.compute(obs, ref), dtype=np.float64)
-            applied_cmd = combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
-        tq = None
-        if torque is not None:
-            tq = torque[k:stop]
-            if open_loop_cmd is None and protocol.model.actuation == "torque":
-                tq[:] = tremor_torque[k:stop] + applied_cmd
-        engine.advance(applied[k:stop], n, out, k, tq)
-        meas_log[k:stop] = y
-        _record_internals(controller, k, stop)
-        report(k, stop, (k // every) % report_every == 0)
-    loop_wall = time.perf_counter() - loop0
-    wall = time.perf_counter() - wall0
-    if progress is not None:
-        progress(1.0)
-
-    df = assemble(protocol, engine, controller, joints, logs)
-    metrics = compute_metrics(protocol, df, controller, joints, muscles)
-    info = {
-        "wall_time_s": wall,
-        "setup_time_s": wall - loop_wall,
-        "simulation_wall_time_s": loop_wall,
-        "simulated_time_s": float(t[-1]),
-        # simulated seconds per wall second of the simulation loop (model compiled, muscles
-        # equilibrated and numba kernels loaded beforehand)
-        "real_time_factor": float(t[-1] / loop_wall) if loop_wall > 0 else math.inf,
-        "seed": sim.seed,
-        "physics_steps": nsteps,
-        "controller": controller.name,
-        "controller_observes": "full_state" if observes_full else "joint_angle",
-    }
-    return RunResult(protocol, df, metrics, info)
+    return Simulation(protocol, progress=progress, observer=observer).run()
 
 
 @dataclass
