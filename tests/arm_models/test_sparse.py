@@ -89,8 +89,11 @@ def test_two_link_jacobian_matches_finite_differences(two_link: mujoco.MjModel, 
     # Tolerance: the difference's truncation error, h^2 / 6 * L''' with L''' ~ 0.3 m, h = 1e-6,
     # is ~1e-13 m; round-off of lengths ~0.3 m over 2h is ~1e-10 m. 1e-8 m leaves margin.
     np.testing.assert_allclose(jac, _finite_difference_jacobian(m, qv), rtol=0, atol=1e-8)
-    # The distal tendon does not move with the first joint; the proximal one not with the second.
-    assert jac[1, 0] == 0.0 and jac[2, 1] == 0.0
+    # The distal tendon does not move with the first joint; the proximal one not with the second:
+    # a pruned entry (MuJoCo >= 4.2) is exactly 0, a dense layout's computed one is round-off.
+    assert abs(jac[1, 0]) <= 1e-15 and abs(jac[2, 1]) <= 1e-15
+    if MUJOCO_PRUNES:
+        assert jac[1, 0] == 0.0 and jac[2, 1] == 0.0
     assert abs(jac[0, 0]) > 1e-3 and abs(jac[0, 1]) > 1e-3 and abs(jac[1, 1]) > 1e-3
 
 
@@ -119,7 +122,10 @@ def test_arm26_moment_arms_match_finite_differences(q: tuple[float, float]) -> N
     lengths, moments = mtu_geometry(default_spec(), grid)
     fd = -np.stack([(lengths[1] - lengths[2]) / (2 * h), (lengths[3] - lengths[4]) / (2 * h)], axis=1)
     np.testing.assert_allclose(moments[0], fd, rtol=0, atol=1e-7)
-    assert np.all(moments[0][1:3, 0] == 0.0) and moments[0][5, 0] == 0.0  # TRIlat, TRImed, BRA
+    shoulder_of_elbow_muscles = moments[0][[1, 2, 5], 0]  # TRIlat, TRImed, BRA span the elbow only
+    assert np.all(np.abs(shoulder_of_elbow_muscles) <= 1e-15)  # dense layouts: round-off
+    if MUJOCO_PRUNES:
+        assert np.all(shoulder_of_elbow_muscles == 0.0)
     assert np.all(np.abs(moments[0][:, 1]) > 1e-3)  # every muscle crosses the elbow
     ma = MomentArms(default_spec())
     np.testing.assert_array_equal(ma.at(qv)[1], moments[0])
