@@ -236,6 +236,11 @@ def _osim() -> OsimModel:
     return _OSIM_CACHE[key]
 
 
+def coordinate_ranges() -> dict[str, tuple[float, float]]:
+    """Each Arm26 coordinate's range (rad) in the .osim: the anatomical range of the joint."""
+    return {c.name: c.range for c in _osim().coordinates if c.name in ARM26_JOINTS}
+
+
 def default_spec() -> Arm26Spec:
     """The Arm26 spec as in ``arm_models/data/arm26.osim`` (no joint locked, muscle actuation)."""
     osim = _osim()

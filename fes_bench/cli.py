@@ -45,11 +45,11 @@ def _progress_bar(enabled: bool, label: str):
 
 def cmd_run(args: argparse.Namespace) -> int:
     from fes_bench.run.load import load_protocol
-    from fes_bench.run.results import run_folder, write_run
+    from fes_bench.run.results import prepare_folder, run_folder, write_run
     from fes_bench.run.protocol_run import run_protocol
 
     proto = load_protocol(args.protocol, args.set, args.variant)
-    folder = run_folder(proto, args.out)
+    folder = prepare_folder(run_folder(proto, args.out), overwrite=args.overwrite)
     sink = None
     rerun_mode = args.rerun or ("save" if proto.outputs.rerun else "off")
     if rerun_mode.strip().lower() != "off":
@@ -114,11 +114,14 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _is_study(path: str) -> bool:
+    """Whether ``path`` holds a study (``base`` and ``perturb``); a file that cannot be read is
+    left to the protocol loader, which names the problem (the parsed tree is kept: no file is
+    parsed twice)."""
     from fes_bench.protocol.spec import read_yaml
 
     try:
         tree = read_yaml(path)
-    except Exception:
+    except ConfigError:
         return False
     return isinstance(tree, dict) and "base" in tree and "perturb" in tree
 
@@ -290,6 +293,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--variant", help="run one of the protocol's variants (e.g. another FES controller)")
     r.add_argument("--rerun", metavar="MODE", help="spawn | connect[=ADDRESS] | save=RUN.rrd | off")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier run in the folder (its files only; without it such a folder is refused)")
     r.set_defaults(fn=cmd_run)
 
     v = sub.add_parser("validate", help="check protocol or study files without running them")

@@ -16,9 +16,24 @@ class ConfigError(ValueError):
 
     def __init__(self, source: str, problems: Sequence[tuple[str, str]]):
         self.source = source
-        self.problems = list(problems)
-        lines = [f"{source}: {path or '<top>'}: {msg}" for path, msg in self.problems]
+        self.problems = [(_short(path), _short(msg)) for path, msg in problems]
+        lines = [f"{source}: {path or '<top>'}: {msg}" for path, msg in self.problems[:MAX_PROBLEMS]]
+        if len(self.problems) > MAX_PROBLEMS:
+            lines.append(f"{source}: ... and {len(self.problems) - MAX_PROBLEMS} more problems")
         super().__init__("\n".join(lines))
+
+
+#: Longest key path or message printed (characters); a value quoted in a message is cut first.
+MAX_MESSAGE = 300
+#: Most problems printed for one file.
+MAX_PROBLEMS = 50
+
+
+def _short(text: str) -> str:
+    text = str(text)
+    if len(text) <= MAX_MESSAGE:
+        return text
+    return f"{text[:MAX_MESSAGE - 40]}... ({len(text):,} characters, cut)"
 
 
 class UsageError(Exception):

@@ -337,6 +337,7 @@ class Engine:
         self.time = 0.0
         self.data.time = 0.0
         self._ready = True
+        self._warnings = self._warning_counts()
         # Load (or compile) the stepping kernel now, so that timing the run measures stepping.
         self.advance(np.zeros((0, n)), 0, np.empty((0, len(self.columns))))
 
@@ -378,6 +379,7 @@ class Engine:
         self.data.time = self.time
         if status != 0:
             raise SimulationDiverged(self.time, self._describe(status, index))
+        self.check_warnings()
         return nsteps + (1 if excitation.shape[0] > nsteps else 0)
 
     def kernel_arguments(self) -> tuple:
@@ -394,6 +396,40 @@ class Engine:
         self.data.time = self.time
         if status != 0:
             raise SimulationDiverged(self.time, self._describe(status, index))
+        self.check_warnings()
+
+    def _warning_counts(self) -> np.ndarray:
+        return np.array([w.number for w in self.data.warning], dtype=np.int64)
+
+    def check_warnings(self) -> None:
+        """MuJoCo's warnings are divergence: raise ``SimulationDiverged`` naming the first one
+        raised since the last check (a non-finite or huge control names its muscle or motor).
+
+        MuJoCo answers a bad state by warning and repairing it (a huge control is zeroed, a bad
+        acceleration resets the state), which would otherwise run on silently.
+        """
+        counts = self._warning_counts()
+        fired = np.flatnonzero(counts > self._warnings)
+        self._warnings = counts
+        if fired.size == 0:
+            return
+        kind = int(fired[0])
+        info = int(self.data.warning[kind].lastinfo)
+        what = mujoco.mjtWarning(kind).name
+        detail = {
+            int(mujoco.mjtWarning.mjWARN_BADCTRL): "non-finite or huge control (|ctrl| > 1e10) of actuator "
+                                                   f"{self._actuator_name(info)}",
+            int(mujoco.mjtWarning.mjWARN_BADQACC): f"non-finite or huge acceleration (DOF {info})",
+            int(mujoco.mjtWarning.mjWARN_BADQPOS): f"non-finite or huge position (DOF {info})",
+            int(mujoco.mjtWarning.mjWARN_BADQVEL): f"non-finite or huge velocity (DOF {info})",
+        }.get(kind, f"info {info}")
+        raise SimulationDiverged(self.time, f"MuJoCo warning {what}: {detail}; MuJoCo repaired the state, "
+                                            "so the run stops here")
+
+    def _actuator_name(self, index: int) -> str:
+        name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, index) if 0 <= index < self.model.nu else None
+        kind = "muscle" if name in self.muscle_names else "motor"
+        return f"{index} ({kind} {name})" if name else str(index)
 
     def _describe(self, status: int, index: int) -> str:
         if status in (_BAD_Q, _BAD_QDOT):

@@ -215,7 +215,8 @@ def convert_dataclass(value: Any, cls: type, path: str, problems: Problems) -> A
     hints, fields = _dataclass_fields(cls)
     unknown = [k for k in value if k not in fields]
     for k in unknown:
-        problems.add(join(path, k), f"unknown key; allowed: {', '.join(fields)}")
+        problems.add(join(path, k), f"unknown key; allowed: {', '.join(fields)}" if fields else
+                     "unknown key; this block takes no keys")
     kwargs = {}
     for name, f in fields.items():
         if name in value:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal, Mapping, Sequence
 
 import numpy as np
 
@@ -376,11 +376,7 @@ class CsvTrajectory(Signal):
             table = read_table(p)
         except ValueError as exc:
             return [("path", str(exc))]
-        out = []
-        for key, col in (("column", self.column), ("time_column", self.time_column)):
-            if col not in table:
-                out.append((key, f"no column {col!r} in {p.name}; columns: {', '.join(table)}"))
-        return out
+        return table_problems(table, self.time_column, self.column, p.name)
 
     def resolve_paths(self, base: Path) -> "Signal":
         p = Path(self.path)
@@ -410,19 +406,63 @@ class CsvTrajectory(Signal):
 
 
 def read_table(path: Path) -> dict[str, np.ndarray]:
-    """Columns of a CSV file or an OpenSim storage (``.mot``/``.sto``: header up to ``endheader``)."""
+    """Columns of a CSV file or an OpenSim storage (``.mot``/``.sto``: header up to a line
+    ``endheader``). ``ValueError`` with a short message (no file contents beyond column names)
+    when the file cannot be read as a table."""
+    from io import StringIO
+
     import pandas as pd
 
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ValueError(f"cannot read {path}: {exc}") from None
-    if "endheader" in text[:5000]:
-        lines = text.splitlines()
-        start = next(i for i, line in enumerate(lines) if line.strip() == "endheader") + 1
-        from io import StringIO
+    from fes_bench.errors import ConfigError
+    from fes_bench.protocol.yaml_io import read_text
 
-        df = pd.read_csv(StringIO("\n".join(lines[start:])), sep=r"\s+")
-    else:
-        df = pd.read_csv(path)
+    try:
+        text = read_text(path, "table")
+    except ConfigError as exc:
+        raise ValueError(exc.problems[0][1]) from None
+    lines = text.splitlines()
+    header_end = next((i for i, line in enumerate(lines[:1000]) if line.strip() == "endheader"), None)
+    try:
+        if header_end is not None:
+            df = pd.read_csv(StringIO("\n".join(lines[header_end + 1:])), sep=r"\s+")
+        else:
+            df = pd.read_csv(StringIO(text))
+    except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise ValueError(f"cannot read {path.name} as a table: {str(exc)[:200]}") from None
     return {str(c): df[c].to_numpy() for c in df.columns}
+
+
+def _names(columns: Sequence[str]) -> str:
+    shown = [c if len(c) <= 40 else c[:37] + "..." for c in list(columns)[:20]]
+    return ", ".join(shown) + (f" (and {len(columns) - 20} more)" if len(columns) > 20 else "")
+
+
+def table_problems(table: Mapping[str, np.ndarray], time_column: str, column: str, name: str
+                   ) -> list[tuple[str, str]]:
+    """What makes a trajectory table unusable: missing or non-numeric columns, fewer than two
+    rows, non-finite or absurd (> 1e6) values, times not strictly increasing."""
+    out = []
+    for key, col in (("time_column", time_column), ("column", column)):
+        if col not in table:
+            out.append((key, f"no column {col[:40]!r} in {name}; columns: {_names(tuple(table))}"))
+    if out:
+        return out
+    arrays = {}
+    for key, col in (("time_column", time_column), ("column", column)):
+        try:
+            a = np.asarray(table[col], dtype=float)
+        except (TypeError, ValueError):
+            out.append((key, f"column {col!r} of {name} holds non-numeric values"))
+            continue
+        if a.size < 2:
+            out.append((key, f"{name} has {a.size} data row(s); a trajectory needs at least 2"))
+        elif not np.all(np.isfinite(a)):
+            out.append((key, f"column {col!r} of {name} holds NaN or infinite values (row {int(np.argmin(np.isfinite(a))) + 1})"))
+        elif np.max(np.abs(a)) > 1e6:
+            out.append((key, f"column {col!r} of {name} holds values beyond 1e6 (max |x| = {np.max(np.abs(a)):.3g})"))
+        arrays[key] = a
+    tt = arrays.get("time_column")
+    if tt is not None and tt.size >= 2 and np.all(np.isfinite(tt)) and not np.all(np.diff(tt) > 0):
+        i = int(np.argmin(np.diff(tt) > 0))
+        out.append(("time_column", f"times in {name} must increase strictly (row {i + 2}: {tt[i + 1]:g} after {tt[i]:g})"))
+    return out

@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -22,10 +23,11 @@ from typing import Any, Callable, Literal, Mapping
 
 import yaml
 
-from arm_models.arm26 import ARM26_JOINTS, ARM26_MUSCLES
+from arm_models.arm26 import ARM26_JOINTS, ARM26_MUSCLES, coordinate_ranges
 
 from fes_bench.errors import ConfigError
 from fes_bench.protocol.schema import empty_mapping, Problems, convert, convert_dataclass, join, to_plain
+from fes_bench.protocol import yaml_io
 from fes_bench.protocol.signals import SignalNode
 from fes_bench.protocol.tremor import TREMOR_NODE, TremorModel
 from fes_bench.protocol.voluntary import VoluntaryConfig
@@ -96,15 +98,25 @@ class Posture:
         return {j: to_radians(v, self.units) for j, v in self.speeds.items()}
 
 
-MUSCLE_OVERRIDE_KEYS = (
-    "max_isometric_force",
-    "optimal_fiber_length",
-    "tendon_slack_length",
-    "pennation_angle_at_optimal",
-    "max_contraction_velocity",
-    "activation_time_constant",
-    "deactivation_time_constant",
-)
+#: Overridable muscle properties and their physical ranges (SI units; lower bound excluded
+#: unless it is 0 for the pennation). Beyond them a muscle is no human muscle (the largest
+#: isometric forces are ~6 kN, fibers and tendons are shorter than the limb) and the Hill models
+#: leave their valid range (pennation must stay below Thelen's and Millard's maximum, ~84 deg).
+MUSCLE_PROPERTY_RANGES: Mapping[str, tuple[float, float]] = MappingProxyType({
+    "max_isometric_force": (0.0, 1.0e4),  # N
+    "optimal_fiber_length": (0.0, 1.0),  # m
+    "tendon_slack_length": (0.0, 1.0),  # m
+    "pennation_angle_at_optimal": (0.0, 1.4),  # rad (80 deg)
+    "max_contraction_velocity": (0.0, 50.0),  # optimal fiber lengths per s
+    "activation_time_constant": (0.0, 1.0),  # s
+    "deactivation_time_constant": (0.0, 1.0),  # s
+})
+MUSCLE_OVERRIDE_KEYS = tuple(MUSCLE_PROPERTY_RANGES)
+#: How far (rad) an initial angle may lie outside the joint's range in the .osim (10 deg).
+POSTURE_MARGIN = math.radians(10.0)
+#: Most physics steps a run may have: the recorded series take ~1.3 kB per step (about 2.6 GB
+#: at the limit, 33 min at the default 1 ms step).
+MAX_PHYSICS_STEPS = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -150,6 +162,12 @@ class SimulationConfig:
             out.append(("duration", f"must be > 0 s, got {self.duration}"))
         if not 1e-5 <= self.timestep <= 0.01:
             out.append(("timestep", f"must be in [1e-5, 0.01] s, got {self.timestep}"))
+        elif self.duration > 0 and self.duration < self.timestep:
+            out.append(("duration", f"{self.duration:g} s is shorter than one physics step ({self.timestep:g} s)"))
+        elif self.duration > 0 and self.steps > MAX_PHYSICS_STEPS:
+            out.append(("duration", f"{self.duration:g} s at {self.timestep:g} s per step is {self.steps:,} physics "
+                                    f"steps; the limit is {MAX_PHYSICS_STEPS:,} (the recorded series would not fit "
+                                    "in memory)"))
         if self.seed < 0:
             out.append(("seed", "must be >= 0"))
         return out
@@ -355,7 +373,7 @@ def parse_set(expr: str) -> tuple[tuple[str, ...], Any]:
     if not all(parts):
         raise ValueError(f"--set {expr!r}: empty key in {key!r}")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
+        value = yaml.load(raw, Loader=yaml_io.StrictLoader) if raw.strip() else ""  # noqa: S506 (safe, strict)
     except yaml.YAMLError as exc:
         raise ValueError(f"--set {expr!r}: value is not valid YAML: {exc}") from None
     return parts, value
@@ -384,19 +402,9 @@ def apply_sets(tree: Any, sets: list[str], source: str) -> Any:
 
 # ----------------------------------------------------------------------------- loading
 def read_yaml(path: str | Path) -> Any:
-    """``yaml.safe_load`` of a file, errors as ``ConfigError`` naming the file and line."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(str(path), [("", f"cannot read file: {exc.strerror or exc}")]) from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(str(path), [("", f"malformed YAML{where}: {problem}")]) from None
+    """A configuration file, read strictly (``fes_bench.protocol.yaml_io``): ``ConfigError``
+    naming the file and line on anything malformed."""
+    return yaml_io.read_yaml(path)
 
 
 def load_protocol(path: str | Path, sets: list[str] | None = None, variant: str | None = None,
@@ -513,8 +521,15 @@ def check_protocol(p: Protocol, problems: Problems) -> None:
         for key, value in props.items():
             if key not in MUSCLE_OVERRIDE_KEYS:
                 problems.add(f"model.muscles.{mus}.{key}", f"unknown property; allowed: {', '.join(MUSCLE_OVERRIDE_KEYS)}")
-            elif not isinstance(value, (int, float)) or isinstance(value, bool) or value <= 0 and key != "pennation_angle_at_optimal":
-                problems.add(f"model.muscles.{mus}.{key}", f"expected a positive number, got {value!r}")
+            elif not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                problems.add(f"model.muscles.{mus}.{key}", f"expected a number, got {value!r}")
+            else:
+                lo, hi = MUSCLE_PROPERTY_RANGES[key]
+                inside = (lo <= value <= hi) if key == "pennation_angle_at_optimal" else (lo < value <= hi)
+                if not inside:
+                    bracket = "[" if key == "pennation_angle_at_optimal" else "("
+                    problems.add(f"model.muscles.{mus}.{key}", f"{value!r} is outside the physical range "
+                                                               f"{bracket}{lo:g}, {hi:g}]")
     from arm_models.arm26 import default_spec
 
     bodies = tuple(default_spec().bodies)
@@ -525,6 +540,20 @@ def check_protocol(p: Protocol, problems: Problems) -> None:
         for j in values:
             if j not in ARM26_JOINTS:
                 problems.add(f"model.initial_posture.{key}.{j}", f"unknown joint; joints: {', '.join(ARM26_JOINTS)}")
+    # Arm26's coordinates are not clamped (OpenSim's tutorial kinematics dip 0.13 deg below the
+    # elbow's 0), so a start within POSTURE_MARGIN of the .osim range is accepted.
+    ranges = coordinate_ranges()
+    units = m.initial_posture.units
+    for j, v in m.initial_posture.radians().items():
+        if j in ranges and not ranges[j][0] - POSTURE_MARGIN <= v <= ranges[j][1] + POSTURE_MARGIN:
+            lo, hi = (math.degrees(x) if units == "deg" else x for x in ranges[j])
+            problems.add(f"model.initial_posture.angles.{j}", f"{m.initial_posture.angles[j]:g} {units} is outside "
+                                                             f"the joint's range [{lo:.4g}, {hi:.4g}] {units} "
+                                                             "(arm26.osim) by more than 10 deg")
+    for j, v in m.initial_posture.speeds_radians().items():
+        if abs(v) > 50.0:  # rad/s; the engine's divergence limit is 200 rad/s
+            problems.add(f"model.initial_posture.speeds.{j}", f"{m.initial_posture.speeds[j]:g} {units}/s is beyond "
+                                                             "50 rad/s")
     if isinstance(m.initial_activation, float):
         if not 0.0 <= m.initial_activation <= 1.0:
             problems.add("model.initial_activation", "must be in [0, 1]")
@@ -574,6 +603,13 @@ def check_protocol(p: Protocol, problems: Problems) -> None:
     d = s.delay / p.simulation.timestep
     if abs(d - round(d)) > 1e-6 * max(1.0, d):
         problems.add("sensors.delay", "must be a whole number of physics steps (simulation.timestep)")
+    if s.delay >= p.simulation.duration > 0:
+        problems.add("sensors.delay", f"{s.delay:g} s is not shorter than the run ({p.simulation.duration:g} s): "
+                                      "the controller would measure nothing but the initial posture")
+    if not _SAFE_NAME.match(p.name) or p.name in (".", ".."):
+        problems.add("name", f"{p.name[:80]!r}: use letters, digits, '_', '-' and '.' (it names the run folder)")
+    for sub, msg in _folder_problems(p.outputs.folder):
+        problems.add("outputs.folder", msg)
     for i, pattern in enumerate(p.outputs.signals):
         if not pattern:
             problems.add(f"outputs.signals[{i}]", "empty pattern")
@@ -583,6 +619,24 @@ def check_protocol(p: Protocol, problems: Problems) -> None:
     if p.voluntary is not None:
         for sub, msg in p.voluntary.check(p):
             problems.add(join("voluntary", sub), msg)
+
+
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,200}$")
+
+
+def _folder_problems(folder: str) -> list[tuple[str, str]]:
+    """A run-folder template may use ``{name}`` only (no format spec, conversion or other field)."""
+    import string
+
+    out = []
+    try:
+        fields = [(f, spec, conv) for _, f, spec, conv in string.Formatter().parse(folder) if f is not None]
+    except ValueError as exc:
+        return [("", f"{folder[:80]!r} is not a valid template: {exc}")]
+    for f, spec, conv in fields:
+        if f != "name" or spec or conv:
+            out.append(("", f"{folder[:80]!r}: the only placeholder allowed is {{name}}, got {{{f}}}"))
+    return out
 
 
 def _signal_file_problems(sig: Any) -> list[tuple[str, str]]:

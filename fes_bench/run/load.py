@@ -60,6 +60,9 @@ def check_plugins(p: Protocol, problems: Problems) -> Protocol:
             if j not in c.mapping:
                 problems.add(f"controller.mapping.{j}", "required: how the joint command maps to muscles "
                                                       "(agonists, antagonists)")
+    if c.mapping and "joint" not in cls.command_kinds and p.model.actuation == "muscles":
+        problems.add("controller.mapping", f"controller {c.name} emits one excitation per muscle and takes no "
+                                           "mapping; remove controller.mapping")
     if cls.needs_reference and not p.controlled_joints:
         problems.add("reference", f"controller {c.name} needs a reference for at least one joint")
     if filled is None:

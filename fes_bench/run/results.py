@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import sys
 from importlib import metadata
@@ -18,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from fes_bench.errors import UsageError
 from fes_bench.protocol.spec import Protocol, dump_protocol
 from fes_bench.run.runner import RunResult
 
@@ -47,6 +49,39 @@ def json_safe(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return json_safe(obj.tolist())
     return obj
+
+
+#: What a run writes into its folder (besides one subfolder per companion, e.g. ``no_fes/``).
+RUN_FILES = ("timeseries.parquet", "timeseries.csv", "metrics.json", "protocol.resolved.yaml", "run.json", "run.rrd")
+#: Companion subfolders a run may write (the no-FES twin).
+COMPANION_FOLDERS = ("no_fes",)
+
+
+def prepare_folder(folder: str | Path, overwrite: bool = False) -> Path:
+    """Check and create a run folder before anything runs: ``UsageError`` if it holds an earlier
+    run (unless ``overwrite``, which removes what a run writes, and only that) or cannot be
+    written. Nothing is lost after a simulation for want of a folder, and no stale file of an
+    earlier run stays beside the new ones."""
+    import shutil
+
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"{folder}: exists and is not a folder")
+    earlier = [n for n in RUN_FILES + COMPANION_FOLDERS if (folder / n).exists()]
+    if earlier and not overwrite:
+        raise UsageError(f"{folder} holds an earlier run ({', '.join(earlier)}); use --overwrite to replace it, "
+                         "or --out for another folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        for n in earlier:
+            target = folder / n
+            shutil.rmtree(target) if target.is_dir() else target.unlink()
+        probe = folder / f".fes-bench-write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise UsageError(f"{folder}: cannot write the run folder: {exc.strerror or exc}") from None
+    return folder
 
 
 def run_folder(protocol: Protocol, out: str | Path | None) -> Path:

@@ -127,6 +127,7 @@ def _compiled_periods(loop: Callable, step: Any, engine: Engine, times: list[flo
         if status != 0:
             step.finish(times[k_at])
             engine.finish_advance(steps, status, index)  # raises
+        engine.check_warnings()
         k_last = ((k_end - 1) // every) * every
         step.finish(times[k_last])
         k_next = k_last + every

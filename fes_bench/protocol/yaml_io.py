@@ -1,0 +1,148 @@
+"""Reading configuration files: strict, bounded YAML.
+
+``read_yaml`` is ``yaml.safe_load`` made strict where PyYAML is lenient, every problem a
+``ConfigError`` naming the file (and line):
+
+* only regular files, read once, as UTF-8 (a byte-order mark is allowed); anything else is
+  reported with the offending byte's offset;
+* duplicate keys in a mapping are refused (PyYAML keeps the last silently: a second
+  ``simulation:`` block would replace the first);
+* numbers in exponent form without a dot (``1e-7``, YAML 1.2's core schema) are floats, not
+  strings as in PyYAML's YAML 1.1;
+* aliases may not expand the document beyond ``MAX_NODES`` nodes (an "alias bomb" of a few
+  kilobytes expands to gigabytes when anything walks it).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from fes_bench.errors import ConfigError
+
+#: Largest document, in nodes with every alias expanded (the shipped protocols have < 2,000).
+MAX_NODES = 200_000
+#: Largest file read (bytes); the shipped protocols are < 10 kB.
+MAX_BYTES = 20_000_000
+
+_EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
+
+
+class StrictLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` refusing duplicate keys and reading ``1e-7`` as a float."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, yaml.Node] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                first = seen.get(key)
+            except TypeError:  # an unhashable key: SafeLoader reports it below
+                continue
+            if first is not None:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (first at line {first.start_mark.line + 1})",
+                    key_node.start_mark)
+            seen[key] = key_node
+        return super().construct_mapping(node, deep=deep)
+
+
+StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789"))
+
+
+def expanded_size(node: yaml.Node, limit: int) -> int:
+    """Nodes of the document with every alias expanded, counting up to ``limit`` (+1)."""
+    memo: dict[int, int] = {}
+
+    def size(n: yaml.Node) -> int:
+        key = id(n)
+        if key in memo:
+            return memo[key]
+        memo[key] = limit + 1  # a cycle counts as unbounded
+        if isinstance(n, yaml.MappingNode):
+            total = 1 + sum(size(k) + size(v) for k, v in n.value)
+        elif isinstance(n, yaml.SequenceNode):
+            total = 1 + sum(size(v) for v in n.value)
+        else:
+            total = 1
+        memo[key] = min(total, limit + 1)
+        return memo[key]
+
+    return size(node)
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """Parse ``text`` strictly (see the module docstring); ``source`` names it in errors."""
+    loader = StrictLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        if expanded_size(node, MAX_NODES) > MAX_NODES:
+            raise ConfigError(source, [("", f"the document expands to more than {MAX_NODES:,} nodes "
+                                            "(YAML anchors and aliases); refused")])
+        return loader.construct_document(node)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(source, [("", f"malformed YAML{where}: {problem}")]) from None
+    finally:
+        loader.dispose()
+
+
+def read_text(path: str | Path, what: str = "file") -> str:
+    """A regular file's UTF-8 text, read once; ``ConfigError`` naming the file otherwise."""
+    path = Path(path)
+    try:
+        if not path.is_file():
+            reason = "no such file" if not path.exists() else "not a regular file"
+            raise ConfigError(str(path), [("", f"cannot read {what}: {reason}")])
+        with path.open("rb") as fh:
+            data = fh.read(MAX_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(str(path), [("", f"cannot read {what}: {exc.strerror or exc}")]) from None
+    if len(data) > MAX_BYTES:
+        raise ConfigError(str(path), [("", f"{what} larger than {MAX_BYTES:,} bytes; refused")])
+    nul = data.find(b"\x00")
+    if nul >= 0:
+        raise ConfigError(str(path), [("", f"{what} is binary (a NUL byte at offset {nul}); expected text")])
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(str(path), [("", f"{what} is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset "
+                                           f"{exc.start})")]) from None
+
+
+_PARSED: dict[tuple[str, int, int, int], Any] = {}
+
+
+def read_yaml(path: str | Path) -> Any:
+    """Read and parse a configuration file strictly (``read_text`` + ``parse_yaml``).
+
+    A file is parsed once per change: the tree is kept by path, inode, size and modification
+    time, and each call returns a fresh deep copy (callers may edit it), so checking a study and
+    its base, or a file and then its variants, reads nothing twice.
+    """
+    import copy
+    import os
+
+    path = Path(path)
+    try:
+        st = os.stat(path)
+        key: tuple[str, int, int, int] | None = (str(path.resolve()), st.st_ino, st.st_size, st.st_mtime_ns)
+    except OSError:
+        key = None  # read_text names the problem
+    if key is not None and key in _PARSED:
+        return copy.deepcopy(_PARSED[key])
+    tree = parse_yaml(read_text(path), str(path))
+    if key is not None:
+        if len(_PARSED) >= 64:
+            _PARSED.pop(next(iter(_PARSED)))
+        _PARSED[key] = tree
+    return copy.deepcopy(tree)
