@@ -15,7 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from fes_bench.studies.execute import make_executor, parse_executor
 from fes_bench.studies.spec import Study, load_study
+from fes_bench.studies.store import RunStore, StudyMismatch
 
 # ----------------------------------------------------------------------------- running
 @dataclass
@@ -57,11 +59,60 @@ def run_study(study: Study, out: str | Path, executor: Any = "local", workers: i
     ``should_stop`` is polled while waiting: when true, the study stops, keeping every
     finished run (``interrupted`` is then set).
     """
-    from fes_bench.studies.execute import make_executor
-    from fes_bench.studies.store import RunStore, StudyMismatch
-
     t0 = time.perf_counter()
     folder = Path(out)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        lock = _FolderLock(folder)
+        lock.__enter__()
+    except OSError as exc:
+        raise StudyMismatch(f"{folder}: cannot write the study folder: {exc.strerror or exc}") from None
+    with lock:
+        return _run_study_locked(study, folder, executor, workers, resume, progress, should_stop, summarize, t0)
+
+
+class _FolderLock:
+    """An exclusive lock on a study folder for the study's lifetime (``DIR/.study.lock``): a second
+    study writing to the same folder is refused with the holder named, so no run is lost to two
+    writers. POSIX ``flock``: released by the system if the holder dies."""
+
+    def __init__(self, folder: Path):
+        self.path = folder / ".study.lock"
+        self.fh: Any = None
+
+    def __enter__(self) -> "_FolderLock":
+        if self.fh is not None:
+            return self  # already held (taken early, to report an unwritable folder)
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            return self
+        self.fh = open(self.path, "a+")
+        try:
+            fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.fh.seek(0)
+            holder = self.fh.read().strip() or "another process"
+            self.fh.close()
+            self.fh = None
+            raise StudyMismatch(f"{self.path.parent} is in use by another study ({holder[:200]}); wait for it to "
+                                "finish or choose another --out") from None
+        import os
+        import socket
+
+        self.fh.seek(0)
+        self.fh.truncate()
+        self.fh.write(f"pid {os.getpid()} on {socket.gethostname()} since {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
+        self.fh.flush()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.fh is not None:
+            self.fh.close()  # releases the lock
+
+
+def _run_study_locked(study: Study, folder: Path, executor: Any, workers: int | None, resume: bool, progress: bool,
+                      should_stop: Callable[[], bool] | None, summarize: bool, t0: float) -> StudyOutcome:
     tasks = study.tasks()
     fingerprint = study.fingerprint(tasks)
     store = RunStore(folder, param_types={d.name: ("string" if d.categorical else "float64") for d in study.dimensions})
@@ -129,8 +180,6 @@ def run_study_cli(args: Any) -> int:
     import threading
 
     from fes_bench.errors import UsageError
-    from fes_bench.studies.execute import make_executor, parse_executor
-    from fes_bench.studies.store import StudyMismatch
 
     try:
         parse_executor(args.executor)

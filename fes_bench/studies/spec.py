@@ -80,6 +80,10 @@ class PerturbSpec:
         return out
 
 
+#: Most sampled patients in one study (its design and task list are built in memory at validate).
+MAX_RUNS = 100_000
+
+
 @dataclass(frozen=True)
 class SamplingSpec:
     """How the perturbed parameters are sampled (``fes_bench.studies.sampling``).
@@ -101,6 +105,8 @@ class SamplingSpec:
         out = []
         if self.runs is not None and self.runs < 1:
             out.append(("runs", "must be >= 1"))
+        elif self.runs is not None and self.runs > MAX_RUNS:
+            out.append(("runs", f"{self.runs:,} is more than {MAX_RUNS:,} sampled patients; split the study"))
         if self.runs is None and self.method != "grid":
             out.append(("runs", f"required for method {self.method}"))
         if self.seed < 0:
@@ -350,6 +356,10 @@ def load_study(path: str | Path, sets: list[str] | None = None) -> Study:
         raise ConfigError(source, problems.items)
     _check_extremes(tuple(dims), controllers[0].tree, base_path, problems)
     s = spec.sampling
+    if s.method == "grid" and grid_size(tuple(dims)) > MAX_RUNS:
+        problems.add("sampling", f"the grid has {grid_size(tuple(dims)):,} points, more than {MAX_RUNS:,}; use fewer "
+                                 "levels or another method")
+        raise ConfigError(source, problems.items)
     if s.method == "grid" and s.runs is not None and s.runs != grid_size(tuple(dims)):
         problems.add("sampling.runs", f"a grid of these levels has {grid_size(tuple(dims))} runs, got {s.runs} "
                                       "(omit runs for a grid)")

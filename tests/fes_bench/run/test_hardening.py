@@ -193,3 +193,36 @@ def test_a_huge_isometric_force_run_stops_with_a_named_state(tmp_path, capsys) -
     model = dataclasses.replace(p.model, muscles=MappingProxyType({"BRA": MappingProxyType({"max_isometric_force": 1e12})}))
     with pytest.raises(SimulationDiverged, match="mjWARN_BADCTRL.*muscle BRA"):
         run_protocol(dataclasses.replace(p, model=model))
+
+
+def _study(tmp_path: Path, perturb: dict, sampling: dict) -> Path:
+    import yaml
+
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump({"name": "s", "base": str(PID), "perturb": perturb, "sampling": sampling}))
+    return path
+
+
+@pytest.mark.parametrize("case,perturb,sampling,fragment", [
+    ("a billion patients", {"muscles.BRA.max_isometric_force": {"relative": [-0.1, 0.1]}},
+     {"method": "monte_carlo", "runs": 1_000_000_000}, "more than 100,000 sampled patients"),
+    ("pennation perturbed beyond the model", {"muscles.BRA.pennation_angle_at_optimal": {"range": [0.0, 3.0]}},
+     {"method": "monte_carlo", "runs": 10}, "outside the physical range [0, 1.4]"),
+    ("a grid too large", {f"muscles.{m}.max_isometric_force": {"relative": [-0.1, 0.1], "levels": 20}
+                          for m in ("BRA", "TRIlat", "TRImed", "BIClong", "BICshort")},
+     {"method": "grid"}, "points, more than 100,000"),
+], ids=["runs", "pennation", "grid"])
+def test_bad_studies_are_refused_at_validate(tmp_path, capsys, case, perturb, sampling, fragment) -> None:
+    t0 = time.perf_counter()
+    assert main(["validate", str(_study(tmp_path, perturb, sampling))]) == 2
+    assert fragment in capsys.readouterr().err
+    assert time.perf_counter() - t0 < 30  # refused before building the design
+
+
+def test_an_unwritable_study_folder_is_refused(tmp_path, capsys) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    path = _study(tmp_path, {"muscles.BRA.max_isometric_force": {"relative": [-0.1, 0.1]}},
+                  {"method": "monte_carlo", "runs": 2})
+    assert main(["study", str(path), "--out", str(blocker / "out"), "--executor", "serial", "--quiet"]) == 2
+    assert "cannot write the study folder" in capsys.readouterr().err

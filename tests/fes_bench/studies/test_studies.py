@@ -505,3 +505,26 @@ def test_shipped_studies_load_and_share_their_patients():
     shared = [d.name for d in elbow.dimensions]
     assert [d.name for d in tremor.dimensions[:len(shared)]] == shared
     assert np.array_equal(elbow.unit, tremor.unit[:, :len(shared)]) and elbow.seeds == tremor.seeds
+
+
+def test_a_second_study_on_the_same_folder_is_refused_and_the_first_keeps_every_row(tmp_path, capsys):
+    """Issue 15 bar 3: the folder is locked for the study's lifetime; the second writer gets exit
+    2 naming the holder, and the first finishes with all its rows."""
+    study = {**STUDY, "perturb": {"bodies.r_ulna_radius_hand.mass": {"relative": [-0.2, 0.2]}},
+             "sampling": {"method": "latin_hypercube", "runs": 12, "seed": 9}, "controllers": ["pid"],
+             "overrides": {"simulation": {"duration": 0.6}}}
+    path = write_study(tmp_path / "in", study)
+    out = tmp_path / "out"
+    first = _cli("study", str(path), "--out", str(out), "--workers", "1")
+    deadline = time.monotonic() + 60
+    while _parts(out) < 1 and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert first.poll() is None, "the first study finished before the second could try"
+    assert main(["study", str(path), "--out", str(out), "--executor", "serial", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "is in use by another study (pid " in err, err
+    _, stderr = first.communicate(timeout=300)
+    assert first.returncode == 0, stderr
+    table = pd.read_parquet(out / "runs.parquet")
+    assert sorted(table["run_id"]) == sorted(t.run_id for t in load_study(path).tasks())
+    assert (table["status"] == "ok").all() and len(table) == 12
