@@ -98,12 +98,14 @@ class Posture:
         return {j: to_radians(v, self.units) for j, v in self.speeds.items()}
 
 
-#: Overridable muscle properties and their physical ranges (SI units; lower bound excluded
-#: unless it is 0 for the pennation). Beyond them a muscle is no human muscle (the largest
-#: isometric forces are ~6 kN, fibers and tendons are shorter than the limb) and the Hill models
-#: leave their valid range (pennation must stay below Thelen's and Millard's maximum, ~84 deg).
+#: Overridable muscle properties and their valid ranges (SI units; lower bound excluded unless
+#: it is 0 for the pennation): fibers and tendons shorter than the limb, time constants under a
+#: second, pennation below Thelen's and Millard's maximum (~84 deg). The isometric force may go
+#: far beyond a human muscle's (~6 kN: robustness studies push it to make runs diverge) up to
+#: 1e7 N, where the engine's divergence check (20 F0) still fires before MuJoCo's own control
+#: limit (1e10) discards the force; beyond it a run could not be told diverged.
 MUSCLE_PROPERTY_RANGES: Mapping[str, tuple[float, float]] = MappingProxyType({
-    "max_isometric_force": (0.0, 1.0e4),  # N
+    "max_isometric_force": (0.0, 1.0e7),  # N
     "optimal_fiber_length": (0.0, 1.0),  # m
     "tendon_slack_length": (0.0, 1.0),  # m
     "pennation_angle_at_optimal": (0.0, 1.4),  # rad (80 deg)
@@ -528,7 +530,7 @@ def check_protocol(p: Protocol, problems: Problems) -> None:
                 inside = (lo <= value <= hi) if key == "pennation_angle_at_optimal" else (lo < value <= hi)
                 if not inside:
                     bracket = "[" if key == "pennation_angle_at_optimal" else "("
-                    problems.add(f"model.muscles.{mus}.{key}", f"{value!r} is outside the physical range "
+                    problems.add(f"model.muscles.{mus}.{key}", f"{value!r} is outside the valid range "
                                                                f"{bracket}{lo:g}, {hi:g}]")
     from arm_models.arm26 import default_spec
 
