@@ -182,7 +182,7 @@ BAD = [
     ({"perturb": {"muscles.BRA.max_isometric_force": {"relative": [-0.1, 0.1], "per_muscle": "together"}}},
      "perturb.muscles.BRA.max_isometric_force.per_muscle", "only for muscles.*"),
     ({"perturb": {"muscles.BRA.max_isometric_force": {"range": [-10, 100]}}},
-     "perturb.muscles.BRA.max_isometric_force", "positive number"),
+     "perturb.muscles.BRA.max_isometric_force", "outside the valid range (0, 1e+07]"),
     ({"perturb": {"model.muscle_model": {"values": ["thelen", "hill1938"]}}}, "perturb.model.muscle_model",
      "unknown muscle model"),
     ({"perturb": {"sensors.delay": {"relative": [-0.1, 0.1]}}}, "perturb.sensors.delay.relative", "nonzero numeric default"),
