@@ -628,7 +628,8 @@ class MomentArms:
         if not identity:  # build_mjcf orders joints and tendons as ARM26_*; guard the fast path
             raise RuntimeError("unexpected joint/tendon order in the compiled Arm26")
         self._lengths = self.data.ten_length
-        self._jac = np.empty((m.ntendon, m.nv))
+        self._jac = tendon_jacobian(m, self.data)  # checks the layout once; ``at`` refills it
+        self._sparse = (self.data.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
         self._moment = np.empty((m.ntendon, m.nv))
 
     def at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -638,7 +639,7 @@ class MomentArms:
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_comPos(self.model, d)
         mujoco.mj_tendon(self.model, d)
-        tendon_jacobian(self.model, d, out=self._jac)
+        mujoco.mju_sparse2dense(self._jac, *self._sparse)  # tendon_jacobian's expansion, arguments bound
         np.negative(self._jac, out=self._moment)
         return self._lengths, self._moment
 

@@ -338,6 +338,7 @@ class Engine:
         self.data.time = 0.0
         self._ready = True
         self._warnings = self._warning_counts()
+        self._warnings_total = int(self._warnings.sum())
         # Load (or compile) the stepping kernel now, so that timing the run measures stepping.
         self.advance(np.zeros((0, n)), 0, np.empty((0, len(self.columns))))
 
@@ -399,7 +400,8 @@ class Engine:
         self.check_warnings()
 
     def _warning_counts(self) -> np.ndarray:
-        return np.array([w.number for w in self.data.warning], dtype=np.int64)
+        # the struct list's vectorised field (one array; iterating the list costs ~0.2-1 ms a call)
+        return np.array(self.data.warning.number, dtype=np.int64)
 
     def check_warnings(self) -> None:
         """MuJoCo's warnings are divergence: raise ``SimulationDiverged`` naming the first one
@@ -408,13 +410,17 @@ class Engine:
         MuJoCo answers a bad state by warning and repairing it (a huge control is zeroed, a bad
         acceleration resets the state), which would otherwise run on silently.
         """
-        counts = self._warning_counts()
+        counts = self.data.warning.number
+        if counts.sum() == self._warnings_total:  # the per-period fast path: nothing new
+            return
+        counts = np.array(counts, dtype=np.int64)
+        self._warnings_total = int(counts.sum())
         fired = np.flatnonzero(counts > self._warnings)
         self._warnings = counts
         if fired.size == 0:
             return
         kind = int(fired[0])
-        info = int(self.data.warning[kind].lastinfo)
+        info = int(self.data.warning.lastinfo[kind])
         what = mujoco.mjtWarning(kind).name
         detail = {
             int(mujoco.mjtWarning.mjWARN_BADCTRL): "non-finite or huge control (|ctrl| > 1e10) of actuator "
