@@ -81,6 +81,7 @@ from fes_bench.controllers.base import (
 )
 from fes_bench.controllers.linalg import solve_in_place
 from fes_bench.controllers.lti import companion, discretize_hold, monic_polynomial
+from fes_bench.protocol.schema import to_plain
 
 # --------------------------------------------------------------------------------------
 # Parameters
@@ -165,13 +166,7 @@ class PredictorMimoParams(PredictorParams):
 def params_mapping(params: Any) -> dict[str, Any]:
     """A ``PredictorParams`` as the plain mapping ``PredictorDesign.from_params`` takes (a mapping
     is passed through)."""
-    if dataclasses.is_dataclass(params):
-        return {f.name: _plain(getattr(params, f.name)) for f in dataclasses.fields(params)}
-    return dict(params)
-
-
-def _plain(x: Any) -> Any:
-    return [_plain(v) for v in x] if isinstance(x, tuple) else x
+    return to_plain(params) if dataclasses.is_dataclass(params) else dict(params)
 
 
 #: Keys without a default for several outputs (the SISO bounds above do not decouple).

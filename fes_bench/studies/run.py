@@ -61,13 +61,7 @@ def run_study(study: Study, out: str | Path, executor: Any = "local", workers: i
     """
     t0 = time.perf_counter()
     folder = Path(out)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        lock = _FolderLock(folder)
-        lock.__enter__()
-    except OSError as exc:
-        raise StudyMismatch(f"{folder}: cannot write the study folder: {exc.strerror or exc}") from None
-    with lock:
+    with _FolderLock(folder):
         return _run_study_locked(study, folder, executor, workers, resume, progress, should_stop, summarize, t0)
 
 
@@ -81,13 +75,17 @@ class _FolderLock:
         self.fh: Any = None
 
     def __enter__(self) -> "_FolderLock":
-        if self.fh is not None:
-            return self  # already held (taken early, to report an unwritable folder)
         try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
             import fcntl
         except ImportError:  # pragma: no cover - not POSIX: no lock
             return self
-        self.fh = open(self.path, "a+")
+        except OSError as exc:
+            raise StudyMismatch(f"{self.path.parent}: cannot write the study folder: {exc.strerror or exc}") from None
+        try:
+            self.fh = open(self.path, "a+")
+        except OSError as exc:
+            raise StudyMismatch(f"{self.path.parent}: cannot write the study folder: {exc.strerror or exc}") from None
         try:
             fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
