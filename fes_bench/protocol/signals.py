@@ -376,7 +376,10 @@ class CsvTrajectory(Signal):
             table = read_table(p)
         except ValueError as exc:
             return [("path", str(exc))]
-        return table_problems(table, self.time_column, self.column, p.name)
+        out = table_problems(table, self.time_column, self.column, p.name)
+        if not out and self.lowpass_hz is not None:
+            out = lowpass_problems(np.asarray(table[self.time_column], float), self.lowpass_hz, p.name)
+        return out
 
     def resolve_paths(self, base: Path) -> "Signal":
         p = Path(self.path)
@@ -435,6 +438,21 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
 def _names(columns: Sequence[str]) -> str:
     shown = [c if len(c) <= 40 else c[:37] + "..." for c in list(columns)[:20]]
     return ", ".join(shown) + (f" (and {len(columns) - 20} more)" if len(columns) > 20 else "")
+
+
+def lowpass_problems(times: np.ndarray, lowpass_hz: float, name: str) -> list[tuple[str, str]]:
+    """Why ``lowpass_hz`` cannot filter a series sampled at ``times`` (s): the cut-off must be
+    positive and below the Nyquist frequency of the median sample interval, and the zero-phase
+    filter (``filtfilt`` of a 2nd-order Butterworth) needs more than 9 samples."""
+    fs = 1.0 / float(np.median(np.diff(times)))
+    if not lowpass_hz > 0.0:
+        return [("lowpass_hz", f"{lowpass_hz!r} Hz must be > 0")]
+    if lowpass_hz >= fs / 2.0:
+        return [("lowpass_hz", f"{lowpass_hz:g} Hz is not below the Nyquist frequency {fs / 2.0:.6g} Hz of {name} "
+                               f"(sampled at {fs:.6g} Hz)")]
+    if times.size < 10:
+        return [("lowpass_hz", f"{name} has {times.size} rows; the zero-phase low-pass needs at least 10")]
+    return []
 
 
 def table_problems(table: Mapping[str, np.ndarray], time_column: str, column: str, name: str

@@ -19,7 +19,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Callable, Literal, Mapping
+from typing import Any, Callable, Literal, Mapping, Sequence
 
 import yaml
 
@@ -74,13 +74,45 @@ class BodyOverride:
 
     def validate(self) -> list[tuple[str, str]]:
         out = []
-        if self.mass is not None and self.mass <= 0:
-            out.append(("mass", "must be > 0 kg"))
-        if self.inertia_scale is not None and self.inertia_scale <= 0:
-            out.append(("inertia_scale", "must be > 0"))
-        if self.inertia is not None and min(self.inertia[:3]) <= 0:
-            out.append(("inertia", "principal moments (first three) must be > 0"))
+        if self.mass is not None and not 0.0 < self.mass <= BODY_MASS_MAX:
+            out.append(("mass", f"must be in (0, {BODY_MASS_MAX:g}] kg, got {self.mass!r}"))
+        if self.inertia_scale is not None and not 0.0 < self.inertia_scale <= INERTIA_SCALE_MAX:
+            out.append(("inertia_scale", f"must be in (0, {INERTIA_SCALE_MAX:g}], got {self.inertia_scale!r}"))
+        if self.mass_center is not None and max(abs(c) for c in self.mass_center) > MASS_CENTER_MAX:
+            out.append(("mass_center", f"each coordinate must lie within +-{MASS_CENTER_MAX:g} m of the body frame"))
+        if self.inertia is not None:
+            out += [("inertia", m) for m in inertia_problems(self.inertia)]
         return out
+
+
+#: Largest body mass (kg) and inertia-scale factor an override may set: a whole adult is ~100 kg.
+BODY_MASS_MAX = 500.0
+INERTIA_SCALE_MAX = 100.0
+#: Largest principal moment of inertia (kg m^2) and centre-of-mass offset (m) of an arm segment.
+INERTIA_MAX = 100.0
+MASS_CENTER_MAX = 2.0
+
+
+def inertia_problems(inertia: Sequence[float]) -> list[str]:
+    """Why ``(Ixx, Iyy, Izz, Ixy, Ixz, Iyz)`` (kg m^2) is not a rigid body's inertia, if it is not.
+
+    A physical inertia tensor is symmetric positive definite and its principal moments satisfy the
+    triangle inequality ``A + B >= C`` (MuJoCo's compiler checks both, with its own message).
+    """
+    import numpy as np
+
+    xx, yy, zz, xy, xz, yz = (float(v) for v in inertia)
+    if not all(math.isfinite(v) for v in (xx, yy, zz, xy, xz, yz)):
+        return ["every component must be finite"]
+    eig = np.linalg.eigvalsh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))
+    text = ", ".join(f"{e:.4g}" for e in eig)
+    if eig[0] <= 0.0:
+        return [f"must be positive definite; its principal moments are {text} kg m^2"]
+    if eig[2] > INERTIA_MAX:
+        return [f"principal moments {text} kg m^2 exceed {INERTIA_MAX:g} kg m^2"]
+    if eig[0] + eig[1] < eig[2] * (1.0 - 1e-9):
+        return [f"principal moments {text} kg m^2 violate the triangle inequality A + B >= C"]
+    return []
 
 
 @dataclass(frozen=True)
@@ -615,12 +647,38 @@ def check_protocol(p: Protocol, problems: Problems) -> None:
     for i, pattern in enumerate(p.outputs.signals):
         if not pattern:
             problems.add(f"outputs.signals[{i}]", "empty pattern")
+    if p.simulation.timestep > 0 and p.outputs.decimation >= 1:
+        _filter_problems(p, problems)
     if p.tremor is not None:
         for sub, msg in p.tremor.check(p):
             problems.add(join("tremor", sub), msg)
     if p.voluntary is not None:
         for sub, msg in p.voluntary.check(p):
             problems.add(join("voluntary", sub), msg)
+
+
+def _filter_problems(p: Protocol, problems: Problems) -> None:
+    """Filter cut-offs against the rate of the series they filter: the metrics' bands and the
+    voluntary-preservation low-pass act on the recorded series (``1 / (timestep * decimation)``),
+    the tremor generators' filters on the physics step."""
+    recorded = 1.0 / (p.simulation.timestep * p.outputs.decimation)
+    nyquist = recorded / 2.0
+    what = f"the Nyquist frequency {nyquist:.6g} Hz of the recorded series (timestep x outputs.decimation)"
+    if p.metrics.tremor_band_hz[1] >= 0.9 * nyquist:
+        problems.add("metrics.tremor_band_hz", f"upper edge {p.metrics.tremor_band_hz[1]:g} Hz must lie below 0.9 x {what}")
+    if p.voluntary is not None and p.voluntary.preservation_cutoff_hz >= nyquist:
+        problems.add("voluntary.preservation_cutoff_hz", f"{p.voluntary.preservation_cutoff_hz:g} Hz must lie below {what}")
+    physics = 0.5 / p.simulation.timestep
+    if p.tremor is not None:
+        for key in ("modulation_bandwidth_hz", "frequency_hz"):
+            value = getattr(p.tremor, key, None)
+            if isinstance(value, (int, float)) and value >= physics:
+                problems.add(f"tremor.{p.tremor.TAG}.{key}", f"{value:g} Hz must lie below the physics step's "
+                                                             f"Nyquist frequency {physics:.6g} Hz")
+        top = getattr(p.tremor, "frequency_hz", 0.0) + getattr(p.tremor, "bandwidth_hz", 0.0) / 2.0
+        if hasattr(p.tremor, "bandwidth_hz") and top >= physics:
+            problems.add(f"tremor.{p.tremor.TAG}.bandwidth_hz", f"the band's top {top:g} Hz must lie below the "
+                                                                f"physics step's Nyquist frequency {physics:.6g} Hz")
 
 
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,200}$")

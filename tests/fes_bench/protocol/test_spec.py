@@ -66,7 +66,7 @@ BROKEN = [
     ("controller param type", "controller.params.kp", "high", "controller.params.kp: expected a number"),
     ("muscle override unknown property", "model.muscles", {"BRA": {"strength": 2}}, "model.muscles.BRA.strength: unknown property"),
     ("muscle override unknown muscle", "model.muscles", {"DELT": {"max_isometric_force": 2}}, "model.muscles.DELT: unknown muscle"),
-    ("body override negative", "model.bodies", {"r_ulna_radius_hand": {"mass": -1}}, "model.bodies.r_ulna_radius_hand.mass: must be > 0"),
+    ("body override negative", "model.bodies", {"r_ulna_radius_hand": {"mass": -1}}, "model.bodies.r_ulna_radius_hand.mass: must be in (0, 500] kg, got -1"),
     ("unknown body", "model.bodies", {"r_hand": {"mass": 1}}, "model.bodies.r_hand: unknown body"),
     ("activation out of range", "model.initial_activation", 1.5, "model.initial_activation: must be in [0, 1]"),
     ("sensor delay fraction of step", "sensors.delay", 0.0005, "sensors.delay: must be a whole number"),

@@ -41,7 +41,19 @@ SETS = [
     ("infinite tendon", "model.muscles={BRA: {tendon_slack_length: .inf}}", "expected a finite number, got inf"),
     ("unknown muscle property", "model.muscles={BRA: {stiffness: 3}}", "unknown property"),
     ("unknown muscle", "model.muscles={BRAX: {max_isometric_force: 10}}", "unknown muscle"),
-    ("non-positive body mass", "model.bodies={r_humerus: {mass: -1}}", "must be > 0 kg"),
+    ("non-positive body mass", "model.bodies={r_humerus: {mass: -1}}", "must be in (0, 500] kg, got -1"),
+    ("absurd body mass", "model.bodies={r_humerus: {mass: 1.0e+6}}", "must be in (0, 500] kg"),
+    ("inertia not positive definite", "model.bodies={r_humerus: {inertia: [0.01, 0.01, 0.01, 0.02, 0, 0]}}",
+     "must be positive definite; its principal moments are -0.01"),
+    ("inertia violating A + B >= C", "model.bodies={r_humerus: {inertia: [0.001, 0.001, 0.01, 0, 0, 0]}}",
+     "violate the triangle inequality"),
+    ("infinite inertia product", "model.bodies={r_humerus: {inertia: [0.01, 0.01, 0.01, .inf, 0, 0]}}",
+     "expected a finite number"),
+    ("zero inertia scale", "model.bodies={r_humerus: {inertia_scale: 0}}", "inertia_scale: must be in (0, 100]"),
+    ("centre of mass off the body", "model.bodies={r_humerus: {mass_center: [10, 0, 0]}}", "within +-2 m"),
+    ("unknown body", "model.bodies={r_femur: {mass: 1}}", "unknown body"),
+    ("tremor band above Nyquist", "metrics.tremor_band_hz=[3, 480]", "must lie below 0.9 x the Nyquist frequency 500 Hz"),
+    ("decimation below the tremor band", "outputs.decimation=100", "metrics.tremor_band_hz: upper edge 12 Hz"),
     ("sensor delay longer than the run", "sensors.delay=1000", "not shorter than the run"),
     ("sensor delay off the step grid", "sensors.delay=0.0005", "whole number of physics steps"),
     ("negative noise", "sensors.noise_std=-1", "must be >= 0"),
@@ -57,6 +69,27 @@ SETS = [
     ("unknown top-level key", "simulaton.duration=1", "simulaton: unknown key"),
     ("bad --set syntax", "simulation.duration", "expected KEY.PATH=VALUE"),
 ]
+
+
+TREMOR = ROOT / "protocols" / "tremor_postural_elbow.yaml"
+KINETIC = ROOT / "protocols" / "tremor_kinetic_elbow.yaml"
+#: Filter cut-offs against the rates they filter at (issue 15: "filter cut-offs against the sample rate").
+TREMOR_SETS = [
+    ("modulation bandwidth above the step's Nyquist", TREMOR, "tremor.oscillatory_drive.modulation_bandwidth_hz=600",
+     "tremor.oscillatory_drive.modulation_bandwidth_hz: 600 Hz must lie below the physics step's Nyquist"),
+    ("preservation low-pass above Nyquist", KINETIC, "voluntary.preservation_cutoff_hz=600",
+     "voluntary.preservation_cutoff_hz: 600 Hz must lie below the Nyquist frequency 500 Hz"),
+    ("preservation low-pass above a decimated Nyquist", KINETIC, "outputs.decimation=250",
+     "voluntary.preservation_cutoff_hz: 2 Hz must lie below the Nyquist frequency 2 Hz"),
+]
+
+
+@pytest.mark.parametrize("case,path,expr,fragment", TREMOR_SETS, ids=[s[0] for s in TREMOR_SETS])
+def test_filter_cutoffs_are_checked_against_their_rates(capsys, case, path, expr, fragment) -> None:
+    assert main(["validate", str(path), "--set", expr]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and str(path) in err, err
+    assert "Traceback" not in err
 
 
 @pytest.mark.parametrize("case,expr,fragment", SETS, ids=[s[0] for s in SETS])
@@ -120,7 +153,7 @@ def test_yaml_floats_follow_yaml_1_2() -> None:
     assert isinstance(tree["c"], int)
 
 
-def _csv_protocol(tmp_path: Path, csv_text: str | bytes) -> Path:
+def _csv_protocol(tmp_path: Path, csv_text: str | bytes, **extra: object) -> Path:
     data = tmp_path / "ref.csv"
     data.write_bytes(csv_text if isinstance(csv_text, bytes) else csv_text.encode())
     text = PID.read_text()
@@ -128,7 +161,7 @@ def _csv_protocol(tmp_path: Path, csv_text: str | bytes) -> Path:
     import yaml
 
     tree = yaml.safe_load(text)
-    tree["reference"]["r_elbow_flex"]["signal"] = {"csv": {"path": "ref.csv", "column": "elbow"}}
+    tree["reference"]["r_elbow_flex"]["signal"] = {"csv": {"path": "ref.csv", "column": "elbow", **extra}}
     proto.write_text(yaml.safe_dump(tree))
     return proto
 
@@ -147,6 +180,26 @@ CSVS = [
     ("binary", b"time,elbow\n\x00\x00", "is binary"),
     ("latin-1", b"time,elbow\n0,1\n1,2 \xe9\n", "not UTF-8"),
 ]
+
+
+_TEN_HZ = "time,elbow\n" + "".join(f"{i / 10:g},{i}\n" for i in range(20))
+LOWPASS = [
+    ("low-pass above the file's Nyquist", _TEN_HZ, 8.0, "8 Hz is not below the Nyquist frequency 5 Hz of ref.csv"),
+    ("negative low-pass", _TEN_HZ, -1.0, "lowpass_hz: -1.0 Hz must be > 0"),
+    ("low-pass on too few rows", "time,elbow\n0,1\n0.1,2\n0.2,3\n", 1.0, "the zero-phase low-pass needs at least 10"),
+]
+
+
+@pytest.mark.parametrize("case,content,cutoff,fragment", LOWPASS, ids=[c[0] for c in LOWPASS])
+def test_reference_lowpass_is_checked_against_the_file_rate(tmp_path, capsys, case, content, cutoff, fragment) -> None:
+    proto = _csv_protocol(tmp_path, content, lowpass_hz=cutoff)
+    code = main(["validate", str(proto)])
+    err = capsys.readouterr().err
+    assert code == 2 and fragment in err and "reference.r_elbow_flex.signal.csv.lowpass_hz" in err, err
+
+
+def test_a_valid_lowpass_passes_validate(tmp_path, capsys) -> None:
+    assert main(["validate", str(_csv_protocol(tmp_path, _TEN_HZ, lowpass_hz=2.0))]) == 0, capsys.readouterr().err
 
 
 @pytest.mark.parametrize("case,content,fragment", CSVS, ids=[c[0] for c in CSVS])
