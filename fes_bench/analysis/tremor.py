@@ -16,6 +16,10 @@ from fes_bench.analysis.metrics import band_power, co_contraction_index, lowpass
 from fes_bench.protocol.spec import Protocol
 from fes_bench.protocol.tremor import EXTENSORS, FLEXORS, HIGH_BAND_TOP_HZ
 
+#: Fewest samples a tremor analysis window may hold (the order-4 zero-phase filters pad 27).
+MIN_ANALYSIS_SAMPLES = 64
+
+
 def tremor_metrics(protocol: Protocol, df, joints: Sequence[str], twin_df) -> dict[str, Any]:
     """Tremor block of ``metrics.json``: per joint band power (deg^2), peak frequency,
     peak-to-peak amplitude (deg), reduction against the no-FES twin (% and dB), voluntary
@@ -32,6 +36,13 @@ def tremor_metrics(protocol: Protocol, df, joints: Sequence[str], twin_df) -> di
         start = float(t[-1]) / 2.0
     sel = t >= start
     out: dict[str, Any] = {"band_hz": list(band), "analysis_start_s": start}
+    needed = max(fs / band[0], MIN_ANALYSIS_SAMPLES)
+    if sel.sum() < needed:
+        # a band power needs at least one period of the band's low edge (and the zero-phase
+        # filters more samples than their pad length): no figure rather than a wrong one
+        out["skipped"] = (f"the analysis window holds {int(sel.sum())} samples; the tremor figures need "
+                          f"{int(math.ceil(needed))} (one period of {band[0]:g} Hz)")
+        return out
     target_joints = [j for j in (joints or protocol.free_joints) if f"q.{j}" in df]
     for j in target_joints:
         q = np.degrees(df[f"q.{j}"].to_numpy()[sel])

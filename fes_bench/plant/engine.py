@@ -25,6 +25,7 @@ Divergence (non-finite or physically impossible states) stops the run with
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -61,6 +62,19 @@ _BAD_QDOT = 2
 _BAD_FIBER = 3
 _BAD_FORCE = 4
 
+
+
+#: Environment variable that poisons recording buffers with NaN (``FES_BENCH_DEBUG=1``), so that a
+#: row the simulation never wrote cannot pass for data (issue 15: no uninitialised rows).
+DEBUG_ENV = "FES_BENCH_DEBUG"
+
+
+def record_buffer(shape: tuple[int, ...]) -> np.ndarray:
+    """A float64 buffer for recorded samples: ``np.empty`` normally (every row is written before
+    it is read), filled with NaN when ``FES_BENCH_DEBUG`` is set to anything but ``0``/empty."""
+    if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
+        return np.full(shape, np.nan)
+    return np.empty(shape)
 
 @dataclass(frozen=True)
 class DivergenceLimits:
@@ -458,7 +472,7 @@ class Engine:
         """
         u = np.ascontiguousarray(excitation, dtype=np.float64)
         nsteps = u.shape[0] - 1
-        out = np.empty((nsteps + 1, len(self.columns)))
+        out = record_buffer((nsteps + 1, len(self.columns)))
         tq = None if torque is None else np.ascontiguousarray(torque, dtype=np.float64)
         self.advance(u, nsteps, out, 0, tq)
         return out
@@ -510,7 +524,7 @@ class BatchEngine:
             u = np.broadcast_to(u, (B,) + u.shape)
         u = np.ascontiguousarray(u)
         nsteps = u.shape[1] - 1
-        out = np.empty((B, nsteps // record_every + 1, len(self.columns)))
+        out = record_buffer((B, nsteps // record_every + 1, len(self.columns)))
         f = self.single[0]
         status = np.zeros((B, 3), dtype=np.int64)
         torque = np.zeros((B, max(nsteps, 1), len(f.motor_names)))

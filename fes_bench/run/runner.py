@@ -25,7 +25,7 @@ from fes_bench.protocol.spec import Protocol, steps_per_period
 from fes_bench.controllers import CONTROLLERS, Controller, ControllerContext, Observation, ReferenceSample
 from fes_bench.controllers.base import OBSERVES_FULL_STATE
 from fes_bench.drives.voluntary import VoluntaryDrive
-from fes_bench.plant.engine import Engine
+from fes_bench.plant.engine import Engine, record_buffer
 from fes_bench.analysis.metrics import effort_metrics, total_variation_rate, tracking_metrics
 from fes_bench.plant.build import arm_spec, build_engine
 from fes_bench.plant.sensors import AngleSensor
@@ -236,7 +236,7 @@ class Simulation:
                      {j: qd0.get(j, 0.0) for j in engine.joint_names}, a0 if nm else 0.0)
 
         jidx = np.array([engine.joint_names.index(j) for j in joints], dtype=np.int64)
-        self.out = out = np.empty((nsteps + 1, len(engine.columns)))
+        self.out = out = record_buffer((nsteps + 1, len(engine.columns)))
         ncmd = len(controller.command_names)
         self.cmd_log = np.zeros((nsteps + 1, ncmd))
         self.fes_log = np.zeros((nsteps + 1, nm))
