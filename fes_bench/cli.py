@@ -350,7 +350,9 @@ def build_parser() -> argparse.ArgumentParser:
     st = sub.add_parser("study", help="parameter-perturbation robustness study")
     st.add_argument("study")
     st.add_argument("--out", required=True)
-    st.add_argument("--executor", default="local", help="local | dask | dask=tcp://HOST:8786")
+    st.add_argument("--executor", default="local",
+                    help="local | serial | dask | dask:dashboard | dask=tcp://HOST:8786 | dask=tls://HOST:8786 "
+                    "(TLS certificates from Dask's config; docs/studies.md)")
     st.add_argument("--workers", type=int, default=None, help="processes (local) or workers (dask LocalCluster)")
     st.add_argument("--resume", action="store_true", help="skip runs already in DIR/runs.parquet")
     st.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE")

@@ -14,9 +14,10 @@ Executors yield lists of rows as runs finish:
   is no fork server; never a plain ``fork`` of the parent, whose numba threads would not
   survive it); a worker that dies loses only its runs in flight, which are retried once on a
   fresh worker before being recorded as failed;
-- ``DaskExecutor``: a ``dask.distributed`` ``LocalCluster`` (processes, one thread each) or
-  an existing scheduler (``tcp://HOST:8786``); the workers need fes-bench installed and the
-  protocol's files at the same paths.
+- ``DaskExecutor``: a local ``dask.distributed`` cluster (processes, one thread each, on
+  127.0.0.1, serving no HTTP unless ``dask:dashboard``) or an existing scheduler
+  (``tcp://HOST:8786``, or ``tls://HOST:8786`` with the certificates of Dask's security
+  configuration); the workers need fes-bench installed and the protocol's files at the same paths.
 
 This module imports nothing heavy at the top: spawned workers import it first.
 """
@@ -144,16 +145,40 @@ def run_tasks(tasks: Sequence[RunTask]) -> list[dict[str, Any]]:
 
 
 # ----------------------------------------------------------------------------- executors
+#: The ``--executor`` values, for messages.
+EXECUTOR_FORMS = "local, serial, dask, dask:dashboard, dask=tcp://HOST:PORT or dask=tls://HOST:PORT"
+#: Schemes of an existing Dask scheduler's address.
+DASK_SCHEMES = ("tcp", "tls")
+
+
 def parse_executor(spec: str) -> tuple[str, str | None]:
-    """``local`` | ``serial`` | ``dask`` | ``dask=tcp://HOST:PORT`` -> (kind, address)."""
-    if spec in ("local", "serial", "dask"):
+    """``local`` | ``serial`` | ``dask`` | ``dask:dashboard`` | ``dask=tcp://HOST:PORT`` |
+    ``dask=tls://HOST:PORT`` -> (kind, address).
+
+    Raises ``ValueError`` naming the allowed forms; for ``tls://`` (or a local ``dask`` cluster
+    while Dask's config sets ``distributed.comm.require-encryption``) also when Dask's security
+    configuration lacks the certificates (``dask_tls_problem``), so nothing starts without them.
+    """
+    if spec in ("local", "serial"):
         return spec, None
+    if spec in ("dask", "dask:dashboard"):
+        problem = _local_cluster_security_problem()
+        if problem:
+            raise ValueError(f"--executor {spec}: {problem}")
+        return "dask", None
     if spec.startswith("dask="):
         address = spec[len("dask="):]
-        if "://" not in address:
-            raise ValueError(f"--executor {spec}: expected dask=tcp://HOST:PORT")
+        scheme, sep, rest = address.partition("://")
+        host, colon, port = rest.rpartition(":")
+        if not sep or scheme not in DASK_SCHEMES or not colon or not host.strip("[]") or not port.isdigit():
+            raise ValueError(f"--executor {spec}: expected dask=tcp://HOST:PORT or dask=tls://HOST:PORT "
+                             f"(a Dask scheduler's address; other schemes are not supported)")
+        if scheme == "tls":
+            problem = dask_tls_problem(("client",))
+            if problem:
+                raise ValueError(f"--executor {spec}: {problem}")
         return "dask", address
-    raise ValueError(f"--executor {spec!r}: expected local, dask or dask=tcp://HOST:8786")
+    raise ValueError(f"--executor {spec!r}: expected {EXECUTOR_FORMS}")
 
 
 def make_executor(spec: str, workers: int | None = None) -> "Executor":
@@ -162,7 +187,67 @@ def make_executor(spec: str, workers: int | None = None) -> "Executor":
         return SerialExecutor()
     if kind == "local":
         return LocalExecutor(workers)
-    return DaskExecutor(address, workers)
+    return DaskExecutor(address, workers, dashboard=spec == "dask:dashboard")
+
+
+#: Dask config keys of the TLS files of each role (``DASK_DISTRIBUTED__COMM__TLS__CA_FILE`` etc.).
+TLS_CONFIG_KEYS = {
+    "ca": "distributed.comm.tls.ca-file",
+    "client": ("distributed.comm.tls.client.cert", "distributed.comm.tls.client.key"),
+    "scheduler": ("distributed.comm.tls.scheduler.cert", "distributed.comm.tls.scheduler.key"),
+    "worker": ("distributed.comm.tls.worker.cert", "distributed.comm.tls.worker.key"),
+}
+
+
+def dask_tls_problem(roles: Sequence[str] = ("client",)) -> str | None:
+    """Why Dask's security configuration cannot make TLS connections in ``roles``, or None.
+
+    Reads ``distributed.comm.tls.*`` the way ``distributed.security.Security()`` does (Dask's
+    YAML config, e.g. ``~/.config/dask/distributed.yaml``, or ``DASK_DISTRIBUTED__COMM__TLS__...``
+    environment variables): a CA file and, for each role, a certificate (its key in the
+    certificate file or in ``.key``) that exist and load.
+    """
+    import ssl
+
+    import dask
+
+    missing: list[str] = []
+    ca = dask.config.get(TLS_CONFIG_KEYS["ca"], None)
+    if not ca:
+        missing.append(TLS_CONFIG_KEYS["ca"])
+    for role in roles:
+        cert_key, key_key = TLS_CONFIG_KEYS[role]
+        if not dask.config.get(cert_key, None):
+            missing.append(f"{cert_key} (and {key_key} unless the key is in the cert file)")
+    if missing:
+        return ("TLS needs certificates from Dask's security configuration; set " + ", ".join(missing)
+                + " in ~/.config/dask/distributed.yaml or as DASK_DISTRIBUTED__COMM__TLS__... environment "
+                "variables (docs/studies.md, Dask security)")
+    from distributed.security import Security
+
+    security = Security()
+    for role in roles:
+        cert_key, key_key = TLS_CONFIG_KEYS[role]
+        for key in (TLS_CONFIG_KEYS["ca"], cert_key, key_key):
+            value = dask.config.get(key, None)
+            if value and "\n" not in str(value) and not os.path.isfile(str(value)):
+                return f"{key}: no such file {value}"
+        try:
+            security.get_connection_args(role)
+        except (OSError, ssl.SSLError, ValueError) as exc:
+            return (f"the TLS files of {', '.join((TLS_CONFIG_KEYS['ca'], cert_key, key_key))} do not load: "
+                    f"{exc}")
+    return None
+
+
+def _local_cluster_security_problem() -> str | None:
+    """A local Dask cluster follows ``distributed.comm.require-encryption``: TLS needs every role's files."""
+    import dask
+
+    if not dask.config.get("distributed.comm.require-encryption", None):
+        return None
+    problem = dask_tls_problem(("scheduler", "worker", "client"))
+    return problem and f"distributed.comm.require-encryption is set: {problem}"
 
 
 class Executor:
@@ -394,22 +479,41 @@ class LocalExecutor(Executor):
 
 
 class DaskExecutor(Executor):
-    """Tasks on a ``dask.distributed`` cluster: a new ``LocalCluster`` or an existing scheduler."""
+    """Tasks on a ``dask.distributed`` cluster: a new local cluster or an existing scheduler.
 
-    def __init__(self, address: str | None = None, workers: int | None = None, group_size: int = 1) -> None:
-        import logging
+    The local cluster (a scheduler in this process, ``workers`` worker processes with one thread
+    each, all on 127.0.0.1) serves no HTTP at all unless ``dashboard`` (then the scheduler's
+    dashboard on 127.0.0.1:8787, or another free port): Dask's own ``LocalCluster`` starts an HTTP
+    server on the scheduler (8787) and on every worker even with ``dashboard_address=None``, so
+    this one is a ``SpecCluster`` of ``QuietScheduler`` and nannies of ``QuietWorker``. Its
+    connections use TLS when Dask's config sets ``distributed.comm.require-encryption`` (with the
+    certificates of ``distributed.comm.tls.*``). An existing scheduler (``tcp://`` or ``tls://``)
+    is reached with the security of Dask's config (``distributed.security.Security()``).
+    """
 
-        from distributed import Client, LocalCluster
+    def __init__(self, address: str | None = None, workers: int | None = None, group_size: int = 1,
+                 dashboard: bool = False) -> None:
+        from distributed import Client
+        from distributed.security import Security
 
         self.group_size = group_size
         self.cluster = None
         if address is None:
-            self.cluster = LocalCluster(n_workers=max(1, workers or os.cpu_count() or 1), threads_per_worker=1,
-                                        processes=True, dashboard_address=None, silence_logs=logging.ERROR,
-                                        env={"NUMBA_NUM_THREADS": "1", "MUJOCO_GL": "egl"})
+            problem = _local_cluster_security_problem()
+            if problem:
+                raise ValueError(problem)
+            self.cluster = _local_cluster(max(1, workers or os.cpu_count() or 1), dashboard)
             self.client = Client(self.cluster)
+            if dashboard:
+                import sys
+
+                print(f"Dask dashboard: {self.cluster.dashboard_link}", file=sys.stderr)
         else:
-            self.client = Client(address, timeout=30)
+            if address.startswith("tls://"):
+                problem = dask_tls_problem(("client",))
+                if problem:
+                    raise ValueError(f"{address}: {problem}")
+            self.client = Client(address, timeout=30, security=Security())
 
     def run(self, tasks: Sequence[RunTask], should_stop: Callable[[], bool] | None = None
             ) -> Iterator[list[dict[str, Any]]]:
@@ -447,3 +551,68 @@ class DaskExecutor(Executor):
         self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+
+
+# ----------------------------------------------------------------------------- the local Dask cluster
+#: Environment of the Dask worker processes (as for ``LocalExecutor``).
+DASK_WORKER_ENVIRONMENT = {"NUMBA_NUM_THREADS": "1", "MUJOCO_GL": "egl"}
+_QUIET = ("QuietScheduler", "QuietWorker")
+
+
+def _quiet_classes() -> tuple[type, type]:
+    """``QuietScheduler``, ``QuietWorker``: Dask's scheduler and worker without their HTTP servers.
+
+    In distributed 2026.11 ``Scheduler`` and ``Worker`` always listen for HTTP (the scheduler on
+    8787, or a free port when it is taken; each worker on a free port), whatever ``dashboard`` or
+    ``dashboard_address`` say: those choose only whether the Bokeh pages are added to the
+    Prometheus, health, info and proxy routes (``distributed.*.http.routes``), and an empty
+    route list still leaves a listening HTTP server. These subclasses start none. Built on first
+    use (this module imports nothing heavy at the top) and reachable as module attributes, so
+    a worker class pickled into a nanny's worker process is found there.
+    """
+    g = globals()
+    if _QUIET[0] not in g:
+        from distributed import Scheduler, Worker
+
+        def start_http_server(self: Any, routes: Any, dashboard_address: Any, default_port: int = 0,
+                              ssl_options: Any = None) -> None:
+            """No HTTP server: nothing listens for HTTP, ``services`` has no ``dashboard``."""
+
+        for name, base in zip(_QUIET, (Scheduler, Worker)):
+            cls = type(name, (base,), {"start_http_server": start_http_server, "__module__": __name__,
+                                       "__doc__": f"A Dask {base.__name__.lower()} that serves no HTTP."})
+            g[name] = cls
+    return g[_QUIET[0]], g[_QUIET[1]]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _QUIET:
+        return dict(zip(_QUIET, _quiet_classes()))[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _local_cluster(n_workers: int, dashboard: bool = False) -> Any:
+    """A Dask cluster on 127.0.0.1: this process's scheduler, ``n_workers`` nanny-watched processes
+    with one thread each; no HTTP unless ``dashboard`` (the scheduler's, on 127.0.0.1:8787 or a
+    free port); TLS when Dask's config requires encryption."""
+    import logging
+
+    from distributed import Nanny, Scheduler, SpecCluster
+    from distributed.security import Security
+    from distributed.system import MEMORY_LIMIT
+
+    quiet_scheduler, quiet_worker = _quiet_classes()
+    security = Security()
+    protocol = "tls://" if security.require_encryption else "tcp://"
+    host = "127.0.0.1"
+    scheduler_options: dict[str, Any] = {"host": host, "port": 0, "protocol": protocol, "security": security,
+                                         "dashboard": dashboard, "dashboard_address": f"{host}:8787" if dashboard
+                                         else None}
+    worker_options = {"host": host, "protocol": protocol, "security": security, "nthreads": 1,
+                      "worker_class": quiet_worker, "dashboard": False, "dashboard_address": None,
+                      "silence_logs": logging.ERROR, "env": dict(DASK_WORKER_ENVIRONMENT),
+                      "memory_limit": MEMORY_LIMIT // n_workers}  # LocalCluster's share
+    worker = {"cls": Nanny, "options": worker_options}
+    return SpecCluster(scheduler={"cls": Scheduler if dashboard else quiet_scheduler, "options": scheduler_options},
+                       workers={i: worker for i in range(n_workers)}, worker=worker, security=security,
+                       silence_logs=logging.ERROR, name="fes-bench")
