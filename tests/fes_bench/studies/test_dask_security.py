@@ -102,7 +102,7 @@ def _speaks_http(port: int) -> bool:
             return False
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="class")
 def quiet_cluster():
     """The executor's local cluster (2 workers); whether 8787 was free before it started."""
     before = _listening_ports(os.getpid())
@@ -115,32 +115,33 @@ def quiet_cluster():
         ex.close()
 
 
-def test_local_dask_cluster_serves_no_http(quiet_cluster):
+class TestLocalDaskClusterServesNoHTTP:
     """distributed's LocalCluster(dashboard_address=None) still serves HTTP on 8787 and on every worker
     (measured with 2026.11); the executor's cluster listens for Dask comms only."""
-    ex, before, _ = quiet_cluster
-    scheduler = ex.cluster.scheduler
-    assert "dashboard" not in scheduler.services and not hasattr(scheduler, "http_server")
-    assert ex.cluster.dashboard_link == "" and "dashboard" not in ex.client.scheduler_info()["services"]
-    info = ex.client.run(lambda dask_worker: (os.getpid(), sorted(dask_worker.services),
-                                              hasattr(dask_worker, "http_server")))
-    assert len(info) == 2 and all(services == [] and not http for _, services, http in info.values())
-    assert ex.cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-    # every socket the cluster listens on: the scheduler's and nannies' (this process) and the workers'
-    ports = _listening_ports(os.getpid()) - before
-    for pid, _, _ in info.values():
-        ports |= _listening_ports(pid)
-    assert len(ports) >= 5  # scheduler, 2 nannies, 2 workers
-    assert [p for p in sorted(ports) if _speaks_http(p)] == []
 
+    def test_its_sockets_serve_no_http(self, quiet_cluster):
+        ex, before, _ = quiet_cluster
+        scheduler = ex.cluster.scheduler
+        assert "dashboard" not in scheduler.services and not hasattr(scheduler, "http_server")
+        assert ex.cluster.dashboard_link == "" and "dashboard" not in ex.client.scheduler_info()["services"]
+        info = ex.client.run(lambda dask_worker: (os.getpid(), sorted(dask_worker.services),
+                                                  hasattr(dask_worker, "http_server")))
+        assert len(info) == 2 and all(services == [] and not http for _, services, http in info.values())
+        assert ex.cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        # every socket the cluster listens on: the scheduler's and nannies' (this process) and the workers'
+        ports = _listening_ports(os.getpid()) - before
+        for pid, _, _ in info.values():
+            ports |= _listening_ports(pid)
+        assert len(ports) >= 5  # scheduler, 2 nannies, 2 workers
+        assert [p for p in sorted(ports) if _speaks_http(p)] == []
 
-def test_nothing_listens_on_the_dashboard_port(quiet_cluster):
-    ex, _, free_before = quiet_cluster
-    if not free_before:
-        pytest.skip(f"127.0.0.1:{DASHBOARD_PORT} was already in use before the cluster started (not by it); "
-                    "test_local_dask_cluster_serves_no_http checks the cluster's own sockets")
-    assert len(ex.client.scheduler_info()["workers"]) == 2  # the cluster is up
-    assert _refused(DASHBOARD_PORT), f"something listens on {DASHBOARD_PORT} while the cluster is up"
+    def test_nothing_listens_on_the_dashboard_port(self, quiet_cluster):
+        ex, _, free_before = quiet_cluster
+        if not free_before:
+            pytest.skip(f"127.0.0.1:{DASHBOARD_PORT} was already in use before the cluster started (not by it); "
+                        "test_its_sockets_serve_no_http checks the cluster's own sockets")
+        assert len(ex.client.scheduler_info()["workers"]) == 2  # the cluster is up
+        assert _refused(DASHBOARD_PORT), f"something listens on {DASHBOARD_PORT} while the cluster is up"
 
 
 def test_dashboard_only_when_asked_for_and_on_localhost():
@@ -273,12 +274,12 @@ def test_tls_scheduler_refuses_plain_tcp_and_foreign_certificates(tls_cluster, c
     hostport = cluster.scheduler_address.split("://", 1)[1]
     # a client that does not speak TLS: the scheduler drops it, no connection is made
     with dask.config.set(NO_TLS):
-        with pytest.raises(OSError):
+        with pytest.raises(OSError):  # distributed's CommClosedError: "Connection reset by peer"
             Client(f"tcp://{hostport}", security=Security(require_encryption=False), timeout=3)
     # TLS with a certificate signed by another CA: the scheduler does not trust it
     with dask.config.set(_tls_config(certificates, "other", "stranger")):
         assert dask_tls_problem(("client",)) is None  # well-formed files, just not trusted
-        with pytest.raises(OSError):
+        with pytest.raises(OSError, match="TLS certificate does not match"):
             Client(cluster.scheduler_address, security=Security(), timeout=3)
     # the cluster's own certificate works (and the executor uses Dask's config for it)
     with dask.config.set(config):
@@ -289,14 +290,16 @@ def test_tls_scheduler_refuses_plain_tcp_and_foreign_certificates(tls_cluster, c
             ex.close()
 
 
-def test_local_cluster_uses_tls_when_the_config_requires_it(certificates, tmp_path):
-    study = load_study(write_study(tmp_path / "in"))
+def test_local_cluster_uses_tls_when_the_config_requires_it(certificates):
+    """With ``distributed.comm.require-encryption`` the executor's own cluster talks TLS (a task is
+    enough here: the study rows over TLS are compared above)."""
     with dask.config.set(_tls_config(certificates, "cluster", "node")):
-        ex = make_executor("dask", workers=2)
+        ex = make_executor("dask", workers=1)
         try:
             assert ex.cluster.scheduler_address.startswith("tls://127.0.0.1:")
-            assert all(a.startswith("tls://") for a in ex.client.scheduler_info()["workers"])
-            outcome = run_study(study, tmp_path / "out", executor=ex, summarize=False)
+            workers = ex.client.scheduler_info()["workers"]
+            assert len(workers) == 1 and all(a.startswith("tls://127.0.0.1:") for a in workers)
+            assert ex.client.submit(sum, [1, 2], pure=False).result(timeout=60) == 3
+            assert "dashboard" not in ex.cluster.scheduler.services
         finally:
             ex.close()
-    assert len(outcome.table) == 8 and (outcome.table["status"] != "error").all()
