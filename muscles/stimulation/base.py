@@ -66,12 +66,12 @@ def stimulation_models() -> Mapping[str, type["StimulationModel"]]:
 
 
 # --------------------------------------------------------------------------- parameters
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class StimulationParams:
     """Base of the models' parameter dataclasses: floats or per-muscle arrays of shape ``(n,)``.
 
-    Subclasses list ``_positive`` (fields that must be > 0) and implement ``_pack_rows``
-    (the kernel's packed order).
+    Subclasses (``@dataclasses.dataclass(frozen=True, eq=False)``) list ``_positive`` (fields
+    that must be > 0) and implement ``_pack_rows`` (the kernel's packed order).
     """
 
     _positive: ClassVar[tuple[str, ...]] = ()
@@ -96,6 +96,14 @@ class StimulationParams:
                 object.__setattr__(self, f.name, float(arr))
         if len(sizes) > 1:
             raise ValueError(f"{type(self).__qualname__}: per-muscle arrays of different lengths {sorted(sizes)}")
+
+    def __eq__(self, other: object) -> bool:
+        """Same type and equal fields (arrays compared elementwise)."""
+        if type(other) is not type(self):
+            return NotImplemented
+        return all(np.array_equal(getattr(self, f.name), getattr(other, f.name)) for f in dataclasses.fields(self))
+
+    __hash__ = None  # type: ignore[assignment]  # fields may be arrays
 
     def _pack_rows(self) -> list[Any]:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -142,31 +150,32 @@ def run_packed(
     if x.ndim != 2 or x.shape[0] != n_rows:
         raise ValueError(f"state: expected shape ({n_rows}, n), got {np.shape(state)}")
     n = x.shape[1]
-    if packed.shape[1] not in (1, n):
+    if packed.shape[1] != 1 and packed.shape[1] != n:
         raise ValueError(f"params: per-muscle arrays of length {packed.shape[1]} for a state of {n} muscles")
-    times = np.asarray(pulse_times, dtype=np.float64)
+    times = pulse_times if type(pulse_times) is np.ndarray and pulse_times.dtype == np.float64 \
+        else np.asarray(pulse_times, dtype=np.float64)
     if times.ndim != 1:
         times = times.reshape(-1)
     n_pulses = times.shape[0]
+    vals = np.empty((n_pulses, n))
     if n_pulses:
         if times[0] < t0 or times[-1] >= sample_times[-1]:
             raise ValueError(
                 f"pulse_times: must lie in [t0, t1) = [{t0!r}, {sample_times[-1]!r}), got {times[0]!r}..{times[-1]!r}"
             )
-        if n_pulses > 1 and np.any(np.diff(times) < 0):
+        if n_pulses > 1 and np.any(times[1:] < times[:-1]):
             raise ValueError("pulse_times: must be non-decreasing")
-    if pulse_values is None:
-        vals = np.ones((n_pulses, n))
-    else:
-        v = np.asarray(pulse_values, dtype=np.float64)
-        if v.ndim == 1:
-            v = v[:, None]  # one value per pulse, shared by every muscle
-        try:
-            vals = np.ascontiguousarray(np.broadcast_to(v, (n_pulses, n)))
-        except ValueError:
-            raise ValueError(
-                f"pulse_values: shape {np.shape(pulse_values)} does not broadcast to (n_pulses, n) = {(n_pulses, n)}"
-            ) from None
+        if pulse_values is None:
+            vals.fill(1.0)
+        else:
+            v = np.asarray(pulse_values, dtype=np.float64)
+            try:
+                vals[...] = v[:, None] if v.ndim == 1 else v  # 1-D: one value per pulse, shared by the muscles
+            except (ValueError, IndexError):
+                raise ValueError(
+                    f"pulse_values: shape {np.shape(pulse_values)} does not broadcast to (n_pulses, n) = "
+                    f"{(n_pulses, n)}"
+                ) from None
     if not max_step > 0:
         raise ValueError(f"max_step: must be > 0 s, got {max_step!r}")
     out = np.empty((sample_times.shape[0],) + x.shape)

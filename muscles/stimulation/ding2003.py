@@ -59,7 +59,7 @@ DING_STATE_NAMES = ("cn", "f", "a", "tau1", "km")
 TETANUS_FREQUENCY_HZ = 100.0
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Ding2003Params(StimulationParams):
     """Ding 2003 parameters (SI). Defaults: Ding et al. 2003 via cocofest's ``ding2003*.py``."""
 
@@ -76,7 +76,7 @@ class Ding2003Params(StimulationParams):
     km_rest: float | np.ndarray = 0.103
     """Rested cross-bridge sensitivity to CN (-); Ding 2003: 0.103."""
     alpha_a: float | np.ndarray = -0.4
-    """Fatigue coefficient of A (s^-2); Ding 2003: -4.0e-7 ms^-2 (cocofest: -4.0 * 10e-2)."""
+    """Fatigue coefficient of A (s^-2); Ding 2003: -4.0e-7 ms^-2 (cocofest: -4.0 * 10e-2, "corrected in" Doll 2015)."""
     alpha_tau1: float | np.ndarray = 2.1e-5
     """Fatigue coefficient of tau1 (N^-1); Ding 2003: 2.1e-5 (cocofest: 2.1 * 10e-6)."""
     alpha_km: float | np.ndarray = 1.9e-5

@@ -43,7 +43,7 @@ from .ding2003 import (
 )
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Ding2007Params(StimulationParams):
     """Ding 2007 parameters (SI). Defaults: cocofest ``ding2007.py`` (Ding 2007 / Ding 2003 values)."""
 
@@ -115,8 +115,8 @@ def advance(state: np.ndarray, params: Ding2007Params, *, t0: float, t1: float, 
         fatigue: evolve a_scale, tau1, Km; otherwise they stay frozen.
         max_step: largest RK4 sub-step (s).
     """
-    if pulse_values is None:
-        pulse_values = np.broadcast_to(params.pulse_width_max, (np.size(pulse_times), state.shape[1]))
+    if pulse_values is None:  # the maximum, per muscle ((1, n) broadcasts over the pulses)
+        pulse_values = params.pulse_width_max if type(params.pulse_width_max) is float else params.pulse_width_max[None, :]
     x, _ = run_packed(kernels.KIND_DING2007, params.packed, state, t0=t0, sample_times=np.array([float(t1)]),
                       pulse_times=pulse_times, pulse_values=pulse_values, fatigue=fatigue, max_step=max_step,
                       n_rows=kernels.N_DING_ROWS)

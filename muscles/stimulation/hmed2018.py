@@ -41,7 +41,7 @@ from .ding2003 import (
 N_CURVE_NODES = 257
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Hmed2018Params(StimulationParams):
     """Hmed 2018 parameters (SI, intensities in mA). Defaults: cocofest ``hmed2018*.py``."""
 
@@ -124,8 +124,8 @@ def advance(state: np.ndarray, params: Hmed2018Params, *, t0: float, t1: float, 
         fatigue: evolve A, tau1, Km; otherwise they stay frozen.
         max_step: largest RK4 sub-step (s).
     """
-    if pulse_values is None:
-        pulse_values = np.broadcast_to(params.intensity_max, (np.size(pulse_times), state.shape[1]))
+    if pulse_values is None:  # the maximum, per muscle ((1, n) broadcasts over the pulses)
+        pulse_values = params.intensity_max if type(params.intensity_max) is float else params.intensity_max[None, :]
     x, _ = run_packed(kernels.KIND_HMED2018, params.packed, state, t0=t0, sample_times=np.array([float(t1)]),
                       pulse_times=pulse_times, pulse_values=pulse_values, fatigue=fatigue, max_step=max_step,
                       n_rows=kernels.N_DING_ROWS)

@@ -2,9 +2,10 @@
 
 Veltink, P. H., Chizeck, H. J., Crago, P. E., & El-Bialy, A. (1992). Nonlinear joint angle
 control for artificially stimulated muscle. IEEE Trans. Biomed. Eng. 39(4), 368-380.
-Riener, R., & Veltink, P. H. (1998). A model of muscle fatigue during electrical stimulation.
-IEEE Trans. Biomed. Eng. 45(1), 105-113 (cited by the brief as "Riener 1996"; the fatigue
-formulation comes from Riener, Quintern & Schmidt 1996 / Riener & Veltink 1998).
+Fatigue: Riener's fitness state; cocofest cites Riener, R., & Veltink, P. H. (1998), IEEE Trans.
+Biomed. Eng. 45(1), 105-113 for it. The brief's "Riener 1996" is presumably Riener, Quintern &
+Schmidt (1996), J. Biomech. 29(9), 1157-1167, where the fitness model is introduced -- not
+verified here (neither paper was available).
 Reference implementation: cocofest ``cocofest/models/veltink1992/veltink1992.py`` and
 ``veltink1992_and_riener1998.py``; we follow it::
 
@@ -46,7 +47,7 @@ VELTINK_STATE_ROWS = ("a", "mu", "u", "t_last")
 VELTINK_STATE_NAMES = ("a", "mu")
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Veltink1992Params(StimulationParams):
     """Veltink 1992 / Riener parameters (SI, currents in mA). Defaults: cocofest ``veltink1992*.py``."""
 
@@ -117,8 +118,8 @@ def advance(state: np.ndarray, params: Veltink1992Params, *, t0: float, t1: floa
         fatigue: evolve the fitness mu; otherwise it stays frozen.
         max_step: largest RK4 sub-step (s) (fatigue only).
     """
-    if pulse_values is None:
-        pulse_values = np.broadcast_to(params.i_saturation, (np.size(pulse_times), state.shape[1]))
+    if pulse_values is None:  # the maximum, per muscle ((1, n) broadcasts over the pulses)
+        pulse_values = params.i_saturation if type(params.i_saturation) is float else params.i_saturation[None, :]
     x, _ = run_packed(kernels.KIND_VELTINK1992, params.packed, state, t0=t0, sample_times=np.array([float(t1)]),
                       pulse_times=pulse_times, pulse_values=pulse_values, fatigue=fatigue, max_step=max_step,
                       n_rows=kernels.N_VELTINK_ROWS)

@@ -213,6 +213,9 @@ def test_advance_rejects_bad_arguments():
         ding2003.advance(x, Ding2003Params(a_rest=[1.0, 2.0, 3.0]), t0=0.0, t1=0.001)
     with pytest.raises(ValueError, match="tau_c"):
         Ding2003Params(tau_c=0.0)
+    with pytest.raises(ValueError, match="different lengths"):
+        Ding2003Params(a_rest=[1.0, 2.0], km_rest=[0.1, 0.1, 0.1])
+    assert Ding2003Params(a_rest=[1.0, 2.0]) == Ding2003Params(a_rest=np.array([1.0, 2.0]))
 
 
 # ----------------------------------------------------------------------------- defaults
@@ -236,6 +239,8 @@ PUBLISHED = {
 @pytest.mark.parametrize("cls", list(PUBLISHED))
 def test_defaults_are_the_published_values(cls):
     p = cls()
+    first = dataclasses.fields(p)[0].name
+    assert p == cls() and p != dataclasses.replace(p, **{first: getattr(p, first) * 2})
     for k, v in PUBLISHED[cls].items():
         assert getattr(p, k) == pytest.approx(v, rel=1e-12), k
 
@@ -340,9 +345,11 @@ def test_normalised_force_stays_below_one(name):
         assert r["force"].max() / f_tet <= 1 + 1e-9, f
     r = simulate_train(name, frequency_hz=20, duration=2.0, rate_hz=2000.0)
     assert r["force"].max() / f_tet > 0.3  # the check is not vacuous
+    if name != "veltink1992":  # above 100 Hz the Ding family exceeds F_tet (2-4 %): hence the clip in the coupling
+        assert simulate_train(name, frequency_hz=150, duration=2.0, rate_hz=3000.0)["force"].max() / f_tet > 1.01
 
 
-@pytest.mark.parametrize("name, tol", [("ding2007", 1e-6), ("hmed2018", 2e-4), ("veltink1992", 1e-9)])
+@pytest.mark.parametrize("name, tol", [("ding2007", 1e-6), ("hmed2018", 5e-5), ("veltink1992", 1e-9)])
 def test_intensity_for_force_round_trip(name, tol):
     """value = intensity_for_force(fraction) gives a steady mean force of fraction x F_tet at 33 Hz.
 

@@ -6,7 +6,7 @@ at given states). The numbers below are copied from those files.
 
 cocofest integrates with RK4 at 10 steps per inter-pulse interval (1/330 s here) and a sum
 truncated to the last 10 pulses; we integrate CN exactly and F with RK4 at <= 0.5 ms. A
-re-implementation of cocofest's scheme (``cocofest_scheme``) reproduces its numbers to 1e-7 N,
+re-implementation of cocofest's scheme (``cocofest_scheme``) reproduces its numbers to 1e-6 N (1e-9 N at 10 Hz),
 which shows that the remaining ~0.03 N between cocofest and us is cocofest's 3 ms RK4 step.
 """
 
