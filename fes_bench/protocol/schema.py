@@ -166,6 +166,11 @@ def convert(value: Any, tp: Any, path: str, problems: Problems) -> Any:
                 return None
             return tuple(convert(v, a, join(path, i), problems) for i, (v, a) in enumerate(zip(value, args)))
         item = args[0] if args else Any
+        if item is float and all(type(v) is float or type(v) is int for v in value):
+            # fast path for long numeric lists (an inline trajectory): one pass, no per-item paths
+            numbers = tuple(map(float, value))
+            if all(map(math.isfinite, numbers)):
+                return numbers
         return tuple(convert(v, item, join(path, i), problems) for i, v in enumerate(value))
     if origin in (dict, Mapping, cabc.Mapping):
         if not isinstance(value, Mapping):

@@ -12,7 +12,6 @@ file, the key path and what is allowed.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 import re
@@ -415,7 +414,7 @@ def parse_set(expr: str) -> tuple[tuple[str, ...], Any]:
 
 def apply_sets(tree: Any, sets: list[str], source: str) -> Any:
     """Apply ``--set`` overrides to a raw YAML tree (copied), creating missing mappings."""
-    tree = copy.deepcopy(tree) if tree is not None else {}
+    tree = yaml_io.copy_tree(tree) if tree is not None else {}
     for expr in sets:
         try:
             parts, value = parse_set(expr)
@@ -458,9 +457,9 @@ def load_protocol(path: str | Path, sets: list[str] | None = None, variant: str 
 
 def merge_variant(tree: Mapping[str, Any], variant: Mapping[str, Any] | None) -> dict[str, Any]:
     """``tree`` with the top-level blocks of ``variant`` replacing its own (deep copies)."""
-    out = copy.deepcopy(dict(tree))
+    out = yaml_io.copy_tree(dict(tree))
     for key, value in (variant or {}).items():
-        out[key] = copy.deepcopy(value)
+        out[key] = yaml_io.copy_tree(value)
     return out
 
 

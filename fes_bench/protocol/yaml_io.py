@@ -9,8 +9,9 @@
   ``simulation:`` block would replace the first);
 * numbers in exponent form without a dot (``1e-7``, YAML 1.2's core schema) are floats, not
   strings as in PyYAML's YAML 1.1;
-* aliases may not expand the document beyond ``MAX_NODES`` nodes (an "alias bomb" of a few
-  kilobytes expands to gigabytes when anything walks it).
+* aliases may not add more than ``MAX_ALIAS_NODES`` nodes to the document when expanded (an
+  "alias bomb" of a few kilobytes expands to gigabytes when anything walks it). A large document
+  without aliases is bounded by ``MAX_BYTES`` instead: its size is the file's.
 """
 
 from __future__ import annotations
@@ -23,16 +24,22 @@ import yaml
 
 from fes_bench.errors import ConfigError
 
-#: Largest document, in nodes with every alias expanded (the shipped protocols have < 2,000).
-MAX_NODES = 200_000
+#: Most nodes the aliases of a document may add when expanded (the shipped protocols use none;
+#: a protocol reusing a block through anchors adds a few hundred).
+MAX_ALIAS_NODES = 200_000
 #: Largest file read (bytes); the shipped protocols are < 10 kB.
 MAX_BYTES = 20_000_000
 
 _EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
 
 
-class StrictLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` refusing duplicate keys and reading ``1e-7`` as a float."""
+#: libyaml's C parser when PyYAML was built with it (about 10x faster on large files), with the
+#: same safe constructor and resolver; PyYAML's pure-Python parser otherwise.
+_BASE_LOADER: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class StrictLoader(_BASE_LOADER):  # type: ignore[misc, valid-type]
+    """``yaml.safe_load``'s loader refusing duplicate keys and reading ``1e-7`` as a float."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: dict[Any, yaml.Node] = {}
@@ -55,25 +62,30 @@ class StrictLoader(yaml.SafeLoader):
 StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789"))
 
 
-def expanded_size(node: yaml.Node, limit: int) -> int:
-    """Nodes of the document with every alias expanded, counting up to ``limit`` (+1)."""
+def node_counts(node: yaml.Node, cap: int) -> tuple[int, int]:
+    """(distinct nodes, nodes with every alias expanded) of a composed document.
+
+    Linear in the distinct nodes (each node's expanded size is memoised); expanded sizes are capped
+    at ``cap`` (+1) so that a bomb's count stays a small integer. A cycle counts as unbounded.
+    """
     memo: dict[int, int] = {}
 
     def size(n: yaml.Node) -> int:
         key = id(n)
         if key in memo:
             return memo[key]
-        memo[key] = limit + 1  # a cycle counts as unbounded
+        memo[key] = cap + 1  # a cycle counts as unbounded
         if isinstance(n, yaml.MappingNode):
             total = 1 + sum(size(k) + size(v) for k, v in n.value)
         elif isinstance(n, yaml.SequenceNode):
             total = 1 + sum(size(v) for v in n.value)
         else:
             total = 1
-        memo[key] = min(total, limit + 1)
+        memo[key] = min(total, cap + 1)
         return memo[key]
 
-    return size(node)
+    expanded = size(node)
+    return len(memo), expanded
 
 
 def parse_yaml(text: str, source: str) -> Any:
@@ -83,8 +95,11 @@ def parse_yaml(text: str, source: str) -> Any:
         node = loader.get_single_node()
         if node is None:
             return None
-        if expanded_size(node, MAX_NODES) > MAX_NODES:
-            raise ConfigError(source, [("", f"the document expands to more than {MAX_NODES:,} nodes "
+        # an alias needs an anchor, an anchor an '&': a text without one cannot expand (the count
+        # would cost ~15 % of the parse of a large inline trajectory)
+        distinct, expanded = node_counts(node, cap=MAX_BYTES + MAX_ALIAS_NODES) if "&" in text else (0, 0)
+        if expanded - distinct > MAX_ALIAS_NODES:
+            raise ConfigError(source, [("", f"its aliases expand the document by more than {MAX_ALIAS_NODES:,} nodes "
                                             "(YAML anchors and aliases); refused")])
         return loader.construct_document(node)
     except yaml.YAMLError as exc:
@@ -126,10 +141,9 @@ def read_yaml(path: str | Path) -> Any:
     """Read and parse a configuration file strictly (``read_text`` + ``parse_yaml``).
 
     A file is parsed once per change: the tree is kept by path, inode, size and modification
-    time, and each call returns a fresh deep copy (callers may edit it), so checking a study and
-    its base, or a file and then its variants, reads nothing twice.
+    time, and each call returns a fresh copy (callers may edit it), so checking a study and its
+    base, or a file and then its variants, reads nothing twice.
     """
-    import copy
     import os
 
     path = Path(path)
@@ -139,10 +153,34 @@ def read_yaml(path: str | Path) -> Any:
     except OSError:
         key = None  # read_text names the problem
     if key is not None and key in _PARSED:
-        return copy.deepcopy(_PARSED[key])
+        return copy_tree(_PARSED[key])
     tree = parse_yaml(read_text(path), str(path))
     if key is not None:
         if len(_PARSED) >= 64:
             _PARSED.pop(next(iter(_PARSED)))
         _PARSED[key] = tree
+    return copy_tree(tree)
+
+
+#: Immutable scalars a safe-loaded YAML tree holds (shared between copies).
+_SCALARS = (str, int, float, bool, type(None), bytes)
+
+
+def copy_tree(tree: Any) -> Any:
+    """A copy of a safe-loaded YAML tree whose mappings and lists may be edited freely.
+
+    ``copy.deepcopy`` for plain data, ~10x faster on long lists of numbers: scalars are immutable
+    and shared, a list of scalars is copied in one call. (Aliases become independent copies,
+    which an editing caller wants.) Dates and other non-plain leaves are deep-copied.
+    """
+    if isinstance(tree, dict):
+        return {k: copy_tree(v) for k, v in tree.items()}
+    if isinstance(tree, list):
+        if all(type(v) in _SCALARS for v in tree):
+            return list(tree)
+        return [copy_tree(v) for v in tree]
+    if type(tree) in _SCALARS:
+        return tree
+    import copy
+
     return copy.deepcopy(tree)

@@ -16,7 +16,7 @@ import pytest
 
 from fes_bench.cli import main
 from fes_bench.errors import ConfigError
-from fes_bench.protocol.yaml_io import MAX_NODES, parse_yaml
+from fes_bench.protocol.yaml_io import MAX_ALIAS_NODES, parse_yaml
 
 ROOT = Path(__file__).resolve().parents[3]
 PID = ROOT / "protocols" / "pid_elbow_sine.yaml"
@@ -112,7 +112,7 @@ FILES = [
     ("binary file", b"\x00\x01\x02 name", "is binary"),
     ("alias bomb", "a: &a [x,x,x,x,x,x,x,x,x]\n" + "".join(
         f"{chr(98 + i)}: &{chr(98 + i)} [{', '.join(['*' + chr(97 + i)] * 9)}]\n" for i in range(9)),
-     f"expands to more than {MAX_NODES:,} nodes"),
+     f"expand the document by more than {MAX_ALIAS_NODES:,} nodes"),
 ]
 
 
