@@ -280,6 +280,136 @@ def cmd_study(args: argparse.Namespace) -> int:
     return run_study_cli(args)
 
 
+def cmd_stimulate(args: argparse.Namespace) -> int:
+    """``fes-bench stimulate``: a thin wrapper of ``muscles.stimulation.simulate_train`` (docs/stimulation.md).
+
+    Every option is checked, and the output folder probed, before anything is simulated or written.
+    """
+    import math
+    import time
+
+    import numpy as np
+
+    from muscles.stimulation import get_stimulation_model, simulate_train, stimulation_models
+    from muscles.stimulation.base import constant_train
+    from muscles.stimulation.train import CURRENT_LIMIT, FREQUENCY_LIMIT, PULSE_WIDTH_LIMIT
+
+    start = time.perf_counter()
+    max_duration = 3600.0  # s: longer is a typo, not a stimulation session (and a multi-GB CSV)
+
+    def number(option: str, text: str, unit: str, lo: float, hi: float, lo_open: bool = True) -> float:
+        try:
+            v = float(text)
+        except (TypeError, ValueError):
+            v = math.nan
+        if not (math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi):
+            raise UsageError(f"{option} {text}: must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}")
+        return v
+
+    try:
+        cls = get_stimulation_model(args.model)
+    except KeyError:
+        raise UsageError(f"--model {args.model}: unknown stimulation model; allowed: "
+                         f"{', '.join(sorted(stimulation_models()))}") from None
+    frequency = number("--frequency-hz", args.frequency_hz, "Hz", 0.0, FREQUENCY_LIMIT)
+    duration = number("--duration", args.duration, "s", 0.0, max_duration)
+
+    # which option the model reads: pulse width (ding2007), current (hmed2018, veltink1992), neither (ding2003)
+    reads = {"pulse_width": "--pulse-width-us", "intensity": "--intensity-ma", "current": "--intensity-ma"}
+    wanted = reads.get(cls.modulation)
+    if args.pulse_width_us is not None and args.intensity_ma is not None:
+        raise UsageError("--pulse-width-us and --intensity-ma are mutually exclusive; "
+                         f"{args.model} reads {wanted or 'neither (pulse times only)'}")
+    given = "--pulse-width-us" if args.pulse_width_us is not None else (
+        "--intensity-ma" if args.intensity_ma is not None else None)
+    if given is not None and given != wanted:
+        if wanted is None:
+            raise UsageError(f"{given}: {args.model} is driven by pulse times only; "
+                             "it reads neither --pulse-width-us nor --intensity-ma")
+        raise UsageError(f"{given}: {args.model} is {cls.modulation.replace('_', '-')}-modulated and does not "
+                         f"read it; use {wanted} ({'us' if wanted == '--pulse-width-us' else 'mA'})")
+    pulse_width = current = None
+    model_max = float(np.max(cls().max_value))  # the library's default when the option is not given
+    if args.pulse_width_us is not None:
+        pulse_width = number("--pulse-width-us", args.pulse_width_us, "us", 0.0, PULSE_WIDTH_LIMIT * 1e6) / 1e6
+        value = f"pulse width {pulse_width * 1e6:g} us"
+    elif args.intensity_ma is not None:
+        current = number("--intensity-ma", args.intensity_ma, "mA", 0.0, CURRENT_LIMIT, lo_open=False)
+        value = f"{cls.modulation} {current:g} mA"
+    elif wanted == "--pulse-width-us":
+        value = f"pulse width {model_max * 1e6:g} us (model maximum; set --pulse-width-us)"
+    elif wanted is not None:
+        value = f"{cls.modulation} {model_max:g} mA (model maximum; set --intensity-ma)"
+    else:
+        value = "pulse times only"
+
+    out = Path(args.out)
+    if out.suffix.lower() != ".csv":
+        raise UsageError(f"--out {out}: must be a file name ending in .csv")
+    png = out.with_suffix(".png") if args.plot else None
+    for path in (out, png):
+        if path is None:
+            continue
+        if path.is_dir():
+            raise UsageError(f"--out {out}: {path} is a folder; give a file name ending in .csv")
+        if path.exists() and not args.overwrite:
+            raise UsageError(f"--out {out}: {path} exists; use --overwrite to replace it, or another --out")
+    plot_stimulation = None
+    if args.plot:
+        try:
+            from fes_bench.analysis.stimulation_plot import plot_stimulation
+
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise UsageError("--plot: needs matplotlib, which is not installed (pip install matplotlib)") from None
+    folder = next((q for q in out.parents if q.exists()), None)
+    if folder is not None and not folder.is_dir():
+        raise UsageError(f"--out {out}: {folder} is a file, not a folder")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        probe = out.parent / f".fes-bench-write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write to {out.parent}: {exc.strerror or exc}") from None
+
+    try:
+        data = simulate_train(args.model, frequency_hz=frequency, duration=duration, pulse_width=pulse_width,
+                              current=current, fatigue=args.fatigue)
+    except ValueError as exc:  # the library's messages start with its argument's name: give the option's
+        msg = str(exc)
+        for arg, option in (("model_name", "--model"), ("frequency_hz", "--frequency-hz"), ("duration", "--duration"),
+                            ("pulse_width", "--pulse-width-us"), ("current", "--intensity-ma"), ("rate_hz", "--duration")):
+            if msg.startswith(arg + ":"):
+                msg = option + msg[len(arg):]
+                break
+        raise UsageError(msg) from None
+
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")  # written whole, then renamed: no half CSV is left
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write((",".join(data) + "\n").encode())
+            pacsv.write_csv(pa.table(data), fh, write_options=pacsv.WriteOptions(include_header=False))
+        os.replace(tmp, out)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise UsageError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+    title = f"{args.model}: {frequency:g} Hz, {value}, {duration:g} s" + (", fatigue" if args.fatigue else "")
+    if plot_stimulation is not None:
+        plot_stimulation(data, png, title=title, fatigue=args.fatigue)
+    force = data["force"]
+    n_pulses = int(constant_train(frequency, duration).size)
+    if not force.max() > 0:
+        print(f"fes-bench stimulate: note: no force -- {value} is at or below {args.model}'s recruitment threshold",
+              file=sys.stderr)
+    print(f"{title}: peak force {float(force.max()):.4g} N, final force {float(force[-1]):.4g} N, "
+          f"{n_pulses} pulses, {time.perf_counter() - start:.3g} s wall -> {out}" + (f", {png}" if png else ""))
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fes-bench", description="Musculoskeletal simulation workbench for FES control.")
     p.add_argument("--debug", action="store_true", help="show tracebacks of unexpected errors")
@@ -359,6 +489,29 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--record-worst", type=int, default=0, metavar="K", help="record the worst K runs to Rerun")
     st.add_argument("--quiet", action="store_true")
     st.set_defaults(fn=cmd_study)
+
+    sm = sub.add_parser(
+        "stimulate", help="isometric force of a stimulation model under a constant pulse train (CSV, PNG)",
+        usage="%(prog)s --model M --frequency-hz F --duration T [--pulse-width-us W | --intensity-ma I] "
+              "[--fatigue] --out F.csv [--overwrite] [--plot]",
+        description="Isometric force response of one stimulation model (muscles.stimulation, published default "
+                    "parameters) to pulses at t = 0, 1/F, 2/F, ... while t < T. Writes a CSV sampled at 1 kHz: "
+                    "time (s), force (N) and the model's states (Ding family: cn (-), f (N), a (N/s), tau1 (s), "
+                    "km (-); veltink1992: a (-), mu (-)). Without --pulse-width-us / --intensity-ma a modulated "
+                    "model gets its maximum (ding2007: 600 us; hmed2018: 130 mA; veltink1992: 60 mA, its "
+                    "saturation current). See docs/stimulation.md.")
+    sm.add_argument("--model", required=True, metavar="M", help="ding2003 | ding2007 | hmed2018 | veltink1992")
+    sm.add_argument("--frequency-hz", required=True, metavar="F", help="pulse frequency (Hz), in (0, 1000]")
+    sm.add_argument("--duration", required=True, metavar="T", help="train and record length (s), in (0, 3600]")
+    sm.add_argument("--pulse-width-us", metavar="W",
+                    help="pulse width (microseconds, 300 = 300 us), in (0, 1000]; ding2007 only")
+    sm.add_argument("--intensity-ma", metavar="I",
+                    help="pulse intensity / current (mA), in [0, 200]; hmed2018 and veltink1992 only")
+    sm.add_argument("--fatigue", action="store_true", help="evolve the model's fatigue states")
+    sm.add_argument("--out", required=True, metavar="F.csv", help="CSV to write (its folder is created)")
+    sm.add_argument("--overwrite", action="store_true", help="replace an existing CSV (and PNG); refused without it")
+    sm.add_argument("--plot", action="store_true", help="also write F.png: force against time (+ fatigue states)")
+    sm.set_defaults(fn=cmd_stimulate)
     return p
 
 
