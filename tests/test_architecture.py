@@ -21,7 +21,7 @@ _spec.loader.exec_module(graph)
 
 #: Bottom to top. A module may import its own layer and the layers below.
 LAYERS = ("muscles", "arm_models", "fes_bench.errors", "fes_bench.registry", "fes_bench.protocol", "fes_bench.plant",
-          "fes_bench.drives", "fes_bench.controllers", "fes_bench.analysis", "fes_bench.run", "fes_bench.sinks",
+          "fes_bench.drives", "fes_bench.stimulation", "fes_bench.controllers", "fes_bench.analysis", "fes_bench.run", "fes_bench.sinks",
           "fes_bench.experiments", "fes_bench.studies", "fes_bench.cli", "fes_bench")
 
 

@@ -106,7 +106,9 @@ def _as_float_ptr(typingctx, address):
 _H_NJ, _H_NM, _H_NMOT, _H_NQ, _H_NV, _H_NU, _H_NTEN = range(7)
 _H_SIZE = 7
 # Rows of the float64 ``state`` array (per muscle).
-S_ACTIVATION, S_FIBER_LENGTH, S_TENDON_FORCE, S_MTU_LENGTH, S_MTU_VELOCITY = range(5)
+S_ACTIVATION, S_FIBER_LENGTH, S_TENDON_FORCE, S_MTU_LENGTH, S_MTU_VELOCITY, S_STIMULATED = range(6)
+#: Rows of the muscle ``state`` array.
+N_STATE_ROWS = 6
 # Slots of the int64 ``addr`` vector.
 _A_MODEL, _A_DATA, _A_QPOS, _A_QVEL, _A_CTRL, _A_TEN_LENGTH, _A_TEN_VELOCITY = range(7)
 
@@ -130,17 +132,30 @@ def state_views(addr, idx):
 
 
 @numba.njit(cache=True, nogil=True)
+def total_activation(neural, stimulated):
+    """Activation of a muscle driven by its own neural drive and by FES at once (both in [0, 1]).
+
+    ``a = a_n + a_s - a_n a_s = 1 - (1 - a_n)(1 - a_s)``: the stimulated and the voluntarily
+    recruited motor units are taken as independent fractions of the pool, so their union never
+    exceeds 1 and either alone gives itself (``a_s = 0`` returns ``a_n`` exactly, bit for bit).
+    """
+    return neural + stimulated - neural * stimulated
+
+
+@numba.njit(cache=True, nogil=True)
 def _update_muscles_after_step(kinds, params, state, ten_len, ten_vel, tendon_ids, u, h):
     a = state[S_ACTIVATION]
+    s = state[S_STIMULATED]
     lf = state[S_FIBER_LENGTH]
     for i in range(a.shape[0]):
         a[i] = activation_step(params[i], a[i], u[i], h)
+        act = total_activation(a[i], s[i])
         lmt = ten_len[tendon_ids[i]]
         vmt = ten_vel[tendon_ids[i]]
         state[S_MTU_LENGTH, i] = lmt
         state[S_MTU_VELOCITY, i] = vmt
-        lf[i] = mk.fiber_step(kinds[i], params[i], a[i], lf[i], lmt, vmt, h)
-        state[S_TENDON_FORCE, i] = mk.tendon_force(kinds[i], params[i], a[i], lf[i], lmt, vmt)
+        lf[i] = mk.fiber_step(kinds[i], params[i], act, lf[i], lmt, vmt, h)
+        state[S_TENDON_FORCE, i] = mk.tendon_force(kinds[i], params[i], act, lf[i], lmt, vmt)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -172,7 +187,7 @@ def _record(out, row, t, qpos, qvel, qadr, dadr, u, state, torque):
     c = 1 + 2 * nj
     for i in range(nm):
         out[row, c + i] = u[i]
-        out[row, c + nm + i] = state[S_ACTIVATION, i]
+        out[row, c + nm + i] = total_activation(state[S_ACTIVATION, i], state[S_STIMULATED, i])
         out[row, c + 2 * nm + i] = state[S_FIBER_LENGTH, i]
         out[row, c + 3 * nm + i] = state[S_TENDON_FORCE, i]
         out[row, c + 4 * nm + i] = state[S_MTU_LENGTH, i]
@@ -183,13 +198,16 @@ def _record(out, row, t, qpos, qvel, qadr, dadr, u, state, torque):
 
 
 @numba.njit(cache=True, nogil=True)
-def advance_steps(addr, idx, params, state, u, torque, nsteps, h, t0, out, row0, limits, record_every):
+def advance_steps(addr, idx, params, state, u, stimulated, torque, nsteps, h, t0, out, row0, limits, record_every):
     """Advance ``nsteps`` physics steps; row ``row0 + k`` of ``out`` gets the state at t_k.
 
     ``addr`` holds the MjModel/MjData addresses and the addresses of the MjData arrays used,
     ``idx`` the sizes and index lists (see ``state_views``), ``state`` the muscle states (rows
-    ``S_*``). ``u`` (rows >= nsteps) holds the applied excitations, ``torque`` the motor
-    torques. If ``u`` has ``nsteps + 1`` rows, the state after the last step is recorded too.
+    ``S_*``). ``u`` (rows >= nsteps) holds the applied (neural) excitations, ``torque`` the motor
+    torques. ``stimulated`` (rows >= nsteps, or none) holds the FES-stimulated activation of each
+    muscle per step (``fes_bench.stimulation``), combined with the neural one by
+    ``total_activation``; with no rows the stimulated activation stays as it is (0 unless set).
+    The recorded ``activation`` is the total. If ``u`` has ``nsteps + 1`` rows, the state after the last step is recorded too.
     With ``record_every = n > 1`` only every n-th state is recorded (row ``row0 + k // n``).
     Returns (status, step, index): status 0 when every state stayed finite and in range.
     """
@@ -197,7 +215,11 @@ def advance_steps(addr, idx, params, state, u, torque, nsteps, h, t0, out, row0,
     m_ptr = addr[_A_MODEL]
     d_ptr = addr[_A_DATA]
     nm = state.shape[1]
+    stim = stimulated.shape[0] > 0
     for k in range(nsteps):
+        if stim:
+            for i in range(nm):
+                state[S_STIMULATED, i] = stimulated[k, i]
         if k % record_every == 0:
             _record(out, row0 + k // record_every, t0 + k * h, qpos, qvel, qadr, dadr, u[k], state, torque[k])
         for i in range(nm):
@@ -211,6 +233,9 @@ def advance_steps(addr, idx, params, state, u, torque, nsteps, h, t0, out, row0,
         if status != _OK:
             return status, k + 1, index
     if u.shape[0] > nsteps and nsteps % record_every == 0:
+        if stim and stimulated.shape[0] > nsteps:
+            for i in range(nm):
+                state[S_STIMULATED, i] = stimulated[nsteps, i]
         _record(out, row0 + nsteps // record_every, t0 + nsteps * h, qpos, qvel, qadr, dadr, u[nsteps], state,
                 torque[min(nsteps, torque.shape[0] - 1)])
     return _OK, nsteps, 0
@@ -219,9 +244,10 @@ def advance_steps(addr, idx, params, state, u, torque, nsteps, h, t0, out, row0,
 @numba.njit(cache=True, nogil=True, parallel=True)
 def advance_batch(addr, idx, params, state, u, torque, nsteps, h, t0, out, limits, record_every, status):
     """``advance_steps`` for every instance b in parallel (``addr``, ``params``, ``state`` per instance)."""
+    none = np.zeros((0, state.shape[2]))
     for i in numba.prange(addr.shape[0]):
         b = np.int64(i)
-        code, step, index = advance_steps(addr[b], idx, params[b], state[b], u[b], torque[b], nsteps, h, t0, out[b],
+        code, step, index = advance_steps(addr[b], idx, params[b], state[b], u[b], none, torque[b], nsteps, h, t0, out[b],
                                      0, limits, record_every)
         status[b, 0] = code
         status[b, 1] = step
@@ -273,7 +299,8 @@ class Engine:
         self._addr = np.array([m._address, d._address] + [a.__array_interface__["data"][0] for a in
                               (d.qpos, d.qvel, d.ctrl, d.ten_length, d.ten_velocity)], dtype=np.int64)
         self._limits = np.array([limits.max_joint_speed, limits.max_fiber_length_ratio, limits.max_force_ratio])
-        self._state = np.zeros((5, n))
+        self._state = np.zeros((N_STATE_ROWS, n))
+        self._no_stimulation = np.zeros((0, n))
         self._no_torque = np.zeros((1, len(self.motor_names)))
         self.time = 0.0
         self.columns: tuple[str, ...] = (
@@ -289,6 +316,12 @@ class Engine:
     @property
     def activation(self) -> np.ndarray:
         return self._state[S_ACTIVATION]
+
+    @property
+    def stimulated_activation(self) -> np.ndarray:
+        """FES-stimulated activation per muscle (0 without stimulation); the force uses
+        ``total_activation(activation, stimulated_activation)``."""
+        return self._state[S_STIMULATED]
 
     @property
     def fiber_length(self) -> np.ndarray:
@@ -342,6 +375,7 @@ class Engine:
         if np.any((a < 0) | (a > 1)):
             raise ValueError(f"initial activations must be in [0, 1], got {a}")
         self.activation[:] = a
+        self._state[S_STIMULATED] = 0.0
         self.mtu_length[:] = self.data.ten_length[self._tendons]
         self.mtu_velocity[:] = self.data.ten_velocity[self._tendons]
         if n:
@@ -386,7 +420,7 @@ class Engine:
         if not self._ready:
             raise RuntimeError("call reset() before advance()")
         status, steps, index = advance_steps(
-            self._addr, self._idx, self._params, self._state, excitation,
+            self._addr, self._idx, self._params, self._state, excitation, self._no_stimulation,
             self._no_torque if torque is None else torque, nsteps, self.model.opt.timestep, self.time, out, row,
             self._limits, 1,
         )

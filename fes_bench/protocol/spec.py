@@ -28,6 +28,7 @@ from fes_bench.errors import ConfigError
 from fes_bench.protocol.schema import empty_mapping, Problems, convert, convert_dataclass, join, to_plain
 from fes_bench.protocol import yaml_io
 from fes_bench.protocol.signals import SignalNode
+from fes_bench.protocol.stimulation import StimulationConfig, resolve as resolve_stimulation, stimulation_problems
 from fes_bench.protocol.tremor import TREMOR_NODE, TremorModel
 from fes_bench.protocol.voluntary import VoluntaryConfig
 
@@ -379,6 +380,7 @@ class Protocol:
     excitation: ExcitationConfig = ExcitationConfig()
     tremor: TremorModel | None = None
     voluntary: VoluntaryConfig | None = None
+    stimulation: StimulationConfig | None = None
     variants: Mapping[str, Any] = field(default_factory=empty_mapping)
     outputs: OutputsConfig = OutputsConfig()
     metrics: MetricsConfig = MetricsConfig()
@@ -503,6 +505,17 @@ def protocol_from_tree(tree: Any, source: str = "<memory>", base: Path | None = 
     proto = dataclasses.replace(proto, tremor=tremor, voluntary=voluntary, source=source)
     proto = _resolve_paths(proto, base or Path.cwd())
     check_protocol(proto, problems)
+    if proto.stimulation is not None:
+        found, params = stimulation_problems(proto.stimulation, proto.simulation.timestep)
+        for sub, msg in found:
+            problems.add(join("stimulation", sub), msg)
+        if proto.model.actuation != "muscles":
+            problems.add("stimulation", "stimulates muscles: needs model.actuation: muscles")
+        if proto.controller.name == "open_loop":
+            problems.add("stimulation", "the open_loop controller prescribes excitations, not a stimulator's "
+                                        "commands; remove the stimulation block or use a feedback controller")
+        if not found:
+            proto = dataclasses.replace(proto, stimulation=resolve_stimulation(proto.stimulation, params))
     if plugins is not None:
         proto = plugins(proto, problems)
     if problems:

@@ -38,6 +38,7 @@ def predictor_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_in
     """
     qpos = _engine_views(addr, idx)[0]
     p = qadr.shape[0]
+    no_stimulation = np.zeros((0, passive.shape[1]))  # a stimulated run takes the Python loop
     for k in range(k0, k1, every):
         n = min(every, nsteps - k)
         stop = k + n + 1 if k + n == nsteps else k + n
@@ -48,7 +49,7 @@ def predictor_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_in
         cmd = cstate[command_index]
         status, steps, index, applied_cmd = combine_advance(
             mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
-            addr, idx, params, state, torque, tremor_torque, False, h, t, out, limits, y, meas_log)
+            addr, idx, params, state, torque, tremor_torque, False, h, t, out, limits, y, meas_log, no_stimulation)
         if status != 0:
             return status, steps, index, k, t, applied_cmd
         t += steps * h

@@ -29,14 +29,13 @@ MODE_JOINT, MODE_MUSCLE, MODE_OTHER, MODE_OPEN_LOOP = 0, 1, 2, 3
 
 
 @numba.njit(cache=True, nogil=True)
-def combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop):
-    """Command -> FES excitations -> total drive, clipped; logs filled for rows k:stop.
+def fes_excitation(mode, cmd, pos, neg):
+    """(applied command, FES excitation per muscle) of a controller command.
 
     ``mode`` 0: signed joint commands saturated to [-1, 1], split by the mapping matrices;
-    1: per-muscle excitations saturated to [0, 1]; 2: joint torques (no FES term, the command
-    is logged); 3: open loop (commands already logged). Returns the applied (saturated) command.
+    1: per-muscle excitations saturated to [0, 1]; 2: joint torques (no FES term); 3: open loop.
     """
-    nm = passive.shape[1]
+    nm = pos.shape[0]
     fes = np.zeros(nm)
     if mode == 0:
         applied_cmd = np.minimum(np.maximum(cmd, -1.0), 1.0)
@@ -51,13 +50,27 @@ def combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_
         fes[:] = cmd
     else:
         applied_cmd = cmd.copy()
+    return applied_cmd, fes
+
+
+@numba.njit(cache=True, nogil=True)
+def combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, stimulated):
+    """Command -> FES excitations -> total drive, clipped; logs filled for rows k:stop.
+
+    The FES excitations (``fes_excitation``) join the patient's drives in the neural excitation,
+    unless ``stimulated``: a stimulator (``fes_bench.stimulation``) then turns them into pulses and
+    a stimulated activation of its own, and the excitation is the patient's drive alone.
+    Returns the applied (saturated) command.
+    """
+    nm = passive.shape[1]
+    applied_cmd, fes = fes_excitation(mode, cmd, pos, neg)
     for row in range(k, stop):
         if mode != 3:
             cmd_log[row, :] = applied_cmd
         if mode < 2:
             fes_log[row, :] = fes
         for i in range(nm):
-            x = passive[row, i] + vol[i] + fes[i]
+            x = passive[row, i] + vol[i] if stimulated else passive[row, i] + vol[i] + fes[i]
             requested[row, i] = x
             applied[row, i] = min(max(x, 0.0), 1.0)
     return applied_cmd
@@ -65,21 +78,25 @@ def combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_
 
 @numba.njit(cache=True, nogil=True)
 def combine_advance(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
-                    addr, idx, params, state, torque, tremor_torque, command_torque, h, t0, out, limits, y, meas_log):
+                    addr, idx, params, state, torque, tremor_torque, command_torque, h, t0, out, limits, y, meas_log,
+                    stimulated):
     """One controller period: ``combine``, the measurement logged, the motor torques (the
     tremor torque plus, with ``command_torque``, the applied command: a torque-driven arm), then
     the engine's ``advance_steps`` over the period's ``n`` steps, in one compiled call.
 
     ``torque`` and ``tremor_torque`` are (steps + 1, motors) N m, zero columns without motors.
+    ``stimulated`` is the stimulated activation per physics step (steps + 1, muscles) from the
+    stimulator, or no rows without one.
     Returns ``(status, steps, index, applied_cmd)`` (``Engine.finish_advance`` takes the first three).
     """
-    applied_cmd = combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop)
+    stim = stimulated.shape[0] > 0
+    applied_cmd = combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, stim)
     for row in range(k, stop):
         meas_log[row, :] = y
     if command_torque:
         for row in range(k, stop):
             for c in range(torque.shape[1]):
                 torque[row, c] = tremor_torque[row, c] + applied_cmd[c]
-    status, steps, index = advance_steps(addr, idx, params, state, applied[k:stop], torque[k:stop], n, h, t0, out, k,
-                                         limits, 1)
+    status, steps, index = advance_steps(addr, idx, params, state, applied[k:stop], stimulated[k:stop],
+                                         torque[k:stop], n, h, t0, out, k, limits, 1)
     return status, steps, index, applied_cmd

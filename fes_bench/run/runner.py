@@ -31,7 +31,8 @@ from fes_bench.plant.build import arm_spec, build_engine
 from fes_bench.plant.sensors import AngleSensor
 from fes_bench.run.compiled_loops import compiled_loop
 from fes_bench.run.load import controller_params, protocol_from_tree
-from fes_bench.run.kernels import MODE_JOINT, MODE_MUSCLE, MODE_OPEN_LOOP, MODE_OTHER, combine_advance
+from fes_bench.run.kernels import MODE_JOINT, MODE_MUSCLE, MODE_OPEN_LOOP, MODE_OTHER, combine_advance, fes_excitation
+from fes_bench.stimulation import Stimulator
 
 #: Controller internals recorded as top-level columns (not under ``controller.<name>``).
 TOP_LEVEL_INTERNALS = ("reference_model.", "prediction.")
@@ -266,8 +267,15 @@ class Simulation:
         if self.open_loop_cmd is not None:
             self.mode = MODE_OPEN_LOOP
 
+        # The stimulator between the controller and the muscles (the protocol's stimulation block).
+        self.stimulator = None
+        self.stimulated = np.zeros((0, nm))
+        if protocol.stimulation is not None and nm:
+            self.stimulator = Stimulator(protocol.stimulation, muscles, t)
+            self.stimulated = self.stimulator.activation
+
         self.logs = _Logs(out, self.r, self.cmd_log, self.fes_log, self.vol_log, self.requested, drives.tremor,
-                          drives.baseline, self.meas_log, self.internals)
+                          drives.baseline, self.meas_log, self.internals, self.stimulator)
         self.live = LiveRecord(protocol, engine, controller, joints, self.logs)
         if observer is not None:
             observer.start(protocol, self.arm, self.live)
@@ -280,10 +288,10 @@ class Simulation:
         combine_advance(self.mode, np.zeros(ncmd), self.pos, self.neg, self.passive, self.zeros_m, self.requested,
                         self.applied, self.cmd_log, self.fes_log, 0, 0, 0, *self.kargs[:4], self.torque,
                         self.tremor_torque, False, h, engine.time, out, self.kargs[5], np.zeros(len(joints)),
-                        self.meas_log)
+                        self.meas_log, self.stimulated[:0])
         self.times = t.tolist()
         self.compilable = (self.open_loop_cmd is None and not motors and drives.voluntary is None
-                           and self.sensor.ideal and not self.observes_full)
+                           and self.sensor.ideal and not self.observes_full and self.stimulator is None)
 
     # ------------------------------------------------------------------ the stepping path
     def period(self, k: int) -> None:
@@ -317,11 +325,13 @@ class Simulation:
             cmd = self.zeros_m
         else:
             cmd = np.asarray(ctrl.compute(obs, ref), dtype=np.float64)
+        if self.stimulator is not None:
+            self.stimulator.advance(k, n, stop, fes_excitation(self.mode, cmd, self.pos, self.neg)[1])
         ka = self.kargs
         status, steps, index, self.applied_cmd = combine_advance(
             self.mode, cmd, self.pos, self.neg, self.passive, vol, self.requested, self.applied, self.cmd_log,
             self.fes_log, k, stop, n, ka[0], ka[1], ka[2], ka[3], self.torque, self.tremor_torque,
-            self.command_torque, self.h, engine.time, self.out, ka[5], y, self.meas_log)
+            self.command_torque, self.h, engine.time, self.out, ka[5], y, self.meas_log, self.stimulated)
         engine.finish_advance(steps, status, index)
         self._record_internals(k, stop)
         self.report(k, stop, (k // self.every) % self.report_every == 0)
@@ -418,6 +428,7 @@ class _Logs:
     baseline: np.ndarray
     measured: np.ndarray
     internals: dict[str, np.ndarray]
+    stimulator: Stimulator | None = None
 
 
 def _columns(protocol: Protocol, engine: Engine, controller: Controller, joints: tuple[str, ...], logs: _Logs,
@@ -450,6 +461,8 @@ def _columns(protocol: Protocol, engine: Engine, controller: Controller, joints:
     for key, arr in list(logs.internals.items()):
         name = key if key.startswith(TOP_LEVEL_INTERNALS) else f"controller.{controller.name}.{key}"
         cols[name] = arr[rows]
+    if logs.stimulator is not None:
+        cols.update(logs.stimulator.columns(rows))
     return cols
 
 
