@@ -138,12 +138,11 @@ class Stimulator:
         t_start, t_end = t[k], t[k + n]
         values = self.channel_values(fes)
         h = t[1] - t[0] if t.size > 1 else 1.0
-        while self.next_pulse / self.frequency < t_end:
+        eps = 1e-9 * h  # a pulse within round-off of a step time belongs to that step
+        while self.next_pulse / self.frequency < t_end - eps:
             ti = self.next_pulse / self.frequency
             self.next_pulse += 1
-            if ti < t_start:
-                continue
-            row = min(k + n - 1, k + int(math.floor((ti - t_start) / h + 1e-9)))
+            row = min(k + n - 1, max(k, k + int(math.floor((ti - t_start) / h + 1e-6))))
             sent = values > 0.0
             self.pulse[row, sent] = 1
             self.pulses_sent += sent
