@@ -27,6 +27,7 @@ from fes_bench.controllers.base import OBSERVES_FULL_STATE
 from fes_bench.drives.voluntary import VoluntaryDrive
 from fes_bench.plant.engine import Engine, record_buffer
 from fes_bench.analysis.metrics import effort_metrics, total_variation_rate, tracking_metrics
+from fes_bench.analysis.stimulation import stimulation_metrics
 from fes_bench.plant.build import arm_spec, build_engine
 from fes_bench.plant.sensors import AngleSensor
 from fes_bench.run.compiled_loops import compiled_loop
@@ -524,6 +525,8 @@ def compute_metrics(protocol: Protocol, df: pd.DataFrame, controller: Controller
     out["effort"] = effort
     out["smoothness"] = {c[len("command."):]: total_variation_rate(t, df[c].to_numpy())
                          for c in df.columns if c.startswith("command.")}
+    if protocol.stimulation is not None:
+        out["stimulation"] = stimulation_metrics(protocol, df)
     extra = controller.metrics()
     if extra:
         out[f"controller.{controller.name}"] = dict(extra)

@@ -28,6 +28,8 @@ MUSCLE_PREFIXES: dict[str, tuple[str, str]] = {
     "excitation_requested": ("excitation/requested", "1"),
     "excitation_clipped": ("excitation/clipped", "0/1"),
     "activation": ("activation", "1"),
+    "fes_activation": ("fes_activation", "1"),
+    "fatigue": ("stimulation/fatigue", "1"),
     "tendon_force": ("tendon_force", "N"),
     "fiber_length": ("fiber_length", "m"),
     "mtu_length": ("mtu_length", "m"),
@@ -117,6 +119,11 @@ def signal_layout(columns: Iterable[str], controller: str) -> tuple[SeriesGroup,
     for prefix, (path, unit) in MUSCLE_PREFIXES.items():
         add(f"signals/{path}", [(c, c.split(".", 1)[1]) for c in cols if c.split(".", 1)[0] == prefix],
             1.0, unit, MUSCLE_COLORS)
+    # the stimulator, per channel: pulses sent and the pulse value (stim.<channel>.<quantity>)
+    stim = [c for c in cols if c.startswith("stim.") and c.count(".") == 2]
+    for quantity, unit in (("pulse", "0/1"), ("pulse_width_us", "us"), ("current_ma", "mA")):
+        add(f"signals/stimulation/{quantity}", [(c, c.split(".")[1]) for c in stim if c.endswith("." + quantity)],
+            1.0, unit, {})
     add("signals/command", [(c, c.split(".", 1)[1]) for c in cols if c.startswith("command.")], 1.0, "1", {})
     add("signals/torque", [(c, c.split(".", 1)[1]) for c in cols if c.startswith("torque.")], 1.0, "N m", {})
     head = f"controller.{controller}."
@@ -166,13 +173,21 @@ def default_blueprint(groups: Sequence[SeriesGroup], joints: Sequence[str], came
     excitation = [_series_view(f"signals/excitation/{k}", f"excitation: {k}") for k in EXCITATION_KINDS
                   if f"signals/excitation/{k}" in paths]
     muscles = [_series_view(p, title) for p, title in (("signals/activation", "activation"),
+                                                       ("signals/fes_activation", "stimulated activation"),
                                                        ("signals/tendon_force", "tendon force (N)"))
                if p in paths]
+    stimulation = [_series_view(p, title) for p, title in (("signals/stimulation/pulse_width_us", "pulse width (us)"),
+                                                           ("signals/stimulation/current_ma", "current (mA)"),
+                                                           ("signals/stimulation/pulse", "pulses"),
+                                                           ("signals/stimulation/fatigue", "force capacity left"))
+                   if p in paths]
     tabs: list[rrb.View] = []
     for g in groups:
         if g.path.startswith("signals/controller/"):
             tabs.append(_series_view(g.path, f"controller: {g.path.rsplit('/', 1)[1]}"))
-    seen_main = {f"signals/excitation/{k}" for k in EXCITATION_KINDS} | {"signals/activation", "signals/tendon_force"}
+    seen_main = ({f"signals/excitation/{k}" for k in EXCITATION_KINDS}
+                 | {"signals/activation", "signals/fes_activation", "signals/tendon_force"}
+                 | {"signals/stimulation/" + q for q in ("pulse_width_us", "current_ma", "pulse", "fatigue")})
     for path, title in extra:
         tabs.append(_series_view(path, title) if path.startswith("signals/") else
                     rrb.TextDocumentView(origin=f"/{path}", name=title))
@@ -186,6 +201,9 @@ def default_blueprint(groups: Sequence[SeriesGroup], joints: Sequence[str], came
     if excitation:
         right.append(rrb.Tabs(*excitation, name="excitation"))
         shares.append(2.0)
+    if stimulation:
+        right.append(rrb.Horizontal(*stimulation, name="stimulator"))
+        shares.append(1.6)
     if muscles:
         right.append(rrb.Horizontal(*muscles, name="muscles"))
         shares.append(2.0)

@@ -70,7 +70,7 @@ GHOST_COLOR = (90, 230, 120, 70)
 PANEL_SIGNALS: tuple[str, ...] = (
     "q.*", "reference.*", "measured.*", "reference_model.*", "prediction.*", "qdot.*", "command.*", "torque.*",
     "controller.*", "excitation.*", "excitation_fes.*", "excitation_voluntary.*", "excitation_tremor.*",
-    "activation.*", "tendon_force.*",
+    "activation.*", "tendon_force.*", "stim.*", "fes_activation.*", "fatigue.*",
 )
 BAND_POWER_PATH = "signals/tremor_band_power"
 

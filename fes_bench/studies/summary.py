@@ -29,7 +29,8 @@ if TYPE_CHECKING:
 
 #: Summarised by default, those present (flattened ``metrics.json`` names).
 DEFAULT_METRICS = ("*.all.rms_error_deg", "*.settled.rms_error_deg", "*.all.max_abs_error_deg", "*.settling_time_s",
-                   "smoothness.*", "tremor.*.reduction_percent", "tremor.*.band_power_deg2")
+                   "smoothness.*", "tremor.*.reduction_percent", "tremor.*.band_power_deg2",
+                   "stimulation.muscles.*.min_capacity", "stimulation.channels.*.mean_pulse_width_us")
 #: Sobol indices need at least this many base points N (runs = N (d + 2)) to be reported.
 SOBOL_MIN_BASE_POINTS = 8
 #: |rho| at or above this is marked as a strong rank correlation in the tables.
@@ -51,10 +52,11 @@ def key_metrics(study: "Study", table: pd.DataFrame) -> list[str]:
 
 
 def higher_is_worse(metric: str, study: "Study") -> bool:
-    """Error, time, power and effort metrics are worse when higher; reductions when lower."""
+    """Error, time, power and effort metrics are worse when higher; reductions and the force
+    capacity left under fatigue when lower."""
     if metric == rank_metric(study, None):
         return study.summary.worse == "higher"
-    return "reduction" not in metric
+    return "reduction" not in metric and "capacity" not in metric
 
 
 def rank_metric(study: "Study", table: pd.DataFrame | None) -> str | None:

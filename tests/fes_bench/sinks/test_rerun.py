@@ -298,3 +298,28 @@ def test_parse_mode():
     assert parse_mode("connect=rerun+https://h:1/proxy").url == "rerun+https://h:1/proxy"
     with pytest.raises(ValueError, match="save needs a file"):
         parse_mode("save")
+
+
+def test_the_stimulator_has_its_own_panels() -> None:
+    """Issue 16: Rerun shows pulses and intensities per channel next to the muscles."""
+    from fes_bench.sinks.blueprint import Camera, default_blueprint, signal_layout
+
+    cols = ["time", "q.r_elbow_flex", "activation.BRA", "fes_activation.BRA", "fatigue.BRA",
+            "stim.biceps.pulse", "stim.biceps.pulse_width_us", "stim.triceps.pulse", "stim.triceps.pulse_width_us"]
+    groups = {g.path: g for g in signal_layout(cols, "pid")}
+    assert groups["signals/stimulation/pulse_width_us"].names == ("biceps", "triceps")
+    assert groups["signals/stimulation/pulse_width_us"].unit == "us"
+    assert groups["signals/stimulation/pulse"].columns == ("stim.biceps.pulse", "stim.triceps.pulse")
+    assert groups["signals/fes_activation"].names == ("BRA",)
+    assert groups["signals/stimulation/fatigue"].names == ("BRA",)
+    assert not any(p.startswith("signals/other/") for p in groups)  # nothing falls into "other"
+    blueprint = default_blueprint(tuple(groups.values()), ["r_elbow_flex"], Camera((1.0, 1.0, 1.0), (0.0, 0.0, 0.0)))
+    names: list[str] = []
+
+    def walk(node) -> None:
+        names.append(str(getattr(node, "name", "")))
+        for child in getattr(node, "contents", None) or []:
+            walk(child)
+
+    walk(blueprint.root_container)
+    assert {"stimulator", "pulse width (us)", "pulses", "force capacity left", "stimulated activation"} <= set(names), names
