@@ -54,7 +54,7 @@ def record(result: Any, key: str, out: dict[str, Any]) -> None:
         record(companion, f"{key}/{name}", out)
 
 
-def snapshot(only: list[str]) -> dict[str, Any]:
+def snapshot(only: list[str], known: set[str] | None = None) -> dict[str, Any]:
     import yaml
 
     try:  # the public API (the layered layout)
@@ -72,6 +72,9 @@ def snapshot(only: list[str]) -> dict[str, Any]:
         rel = str(path.relative_to(REPO))
         if only and not any(o in rel for o in only):
             continue
+        if known is not None and rel not in known:
+            print(f"{rel}: not in the earlier snapshot, skipped", file=sys.stderr)
+            continue
         for variant in [None, *sorted(tree.get("variants") or {})]:
             key = f"{rel}#{variant or 'default'}"
             t0 = time.perf_counter()
@@ -87,12 +90,13 @@ def main() -> int:
     ap.add_argument("--compare", help="an earlier snapshot to compare with")
     ap.add_argument("--only", nargs="*", default=[], help="substrings of protocol paths to run")
     args = ap.parse_args()
-    snap = snapshot(args.only)
+    before = json.loads(Path(args.compare).read_text()) if args.compare else None
+    # a protocol added since the earlier snapshot has nothing to be compared with: not run
+    snap = snapshot(args.only, None if before is None else {k.split("#")[0] for k in before})
     Path(args.out).write_text(json.dumps(snap, indent=1, sort_keys=True) + "\n")
     print(f"wrote {len(snap)} runs to {args.out}")
-    if not args.compare:
+    if before is None:
         return 0
-    before = json.loads(Path(args.compare).read_text())
     bad = 0
     for key in sorted(set(before) | set(snap)):
         if key not in snap or key not in before:
