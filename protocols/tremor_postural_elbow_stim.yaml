@@ -35,17 +35,21 @@ tremor:
 sensors:
   noise_std: 0.05
   units: deg
-# The headline FES controller: the adaptive predictor tuned for tremor (docs/predictor.md,
-# "Tremor suppression"); the other controllers are variants (fes-bench run --variant NAME).
+# The headline FES controller: the feed-forward tremor canceller (docs/tremor_canceller.md): a
+# WFLC tracks the tremor's frequency, filtered-x LMS adapts the cancelling sinusoid through the
+# secondary path (command -> measured angle) identified offline on this protocol (the controller's
+# default path_* table). The other controllers are variants (fes-bench run --variant NAME).
 controller:
-  name: predictor
+  name: tremor_canceller
   rate_hz: 1000.0
   params:
-    filter_polynomial: [1, 12, 54, 108, 81]
-    control_polynomial: [1, 9, 27, 27, 0]
-    gamma: 400000.0
-    k_c: 0.35
-    h0: 0.1
+    initial_frequency_hz: 6.0
+    highpass_hz: 2.0
+    lowpass_hz: 15.0
+    weight_time: 0.05
+    frequency_time: 0.5
+    adaptation_time: 0.3
+    u_max: 0.6
   mapping:
     r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
 # The stimulator (docs/stimulation.md): each channel's command is the weighted mean of the FES
@@ -67,6 +71,21 @@ metrics:
 variants:
   none:
     controller: {name: none}
+  # The default controller as a variant, for side-by-side comparisons (docs/tremor_canceller.md).
+  canceller:
+    controller:
+      name: tremor_canceller
+      rate_hz: 1000.0
+      params:
+        initial_frequency_hz: 6.0
+        highpass_hz: 2.0
+        lowpass_hz: 15.0
+        weight_time: 0.05
+        frequency_time: 0.5
+        adaptation_time: 0.3
+        u_max: 0.6
+      mapping:
+        r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
   pid:
     controller:
       name: pid
