@@ -32,8 +32,8 @@ from typing import Sequence
 import numpy as np
 
 from fes_bench.protocol.stimulation import StimulationConfig
-from muscles.stimulation import get_stimulation_model
-from muscles.stimulation.base import run_packed
+from fes_bench.stimulation import kernel
+from muscles.stimulation import MAX_STEP, get_stimulation_model
 
 #: Scale from a protocol's pulse quantity to the model's unit (pulse width: us -> s; current: mA).
 TO_MODEL_UNITS = {"pulse_width_us": 1e-6, "current_ma": 1.0, None: 1.0}
@@ -103,79 +103,60 @@ class Stimulator:
             grid = np.linspace(0.0, 1.0, INVERSE_TABLE_POINTS)
             values = np.asarray(self.model.intensity_for_force(grid, self.frequency), float).reshape(grid.size, -1)[:, 0]
             self.inverse_table = (grid, values / self.to_model)
-        self.next_pulse = 0  # index i of the next scheduled pulse time i / f
-        self.pending_times: list[float] = []
-        self.pending_values: list[np.ndarray] = []
         n = times.size
         self.activation = np.zeros((n, nm))  # stimulated activation per step, the engine's input
         self.fatigue = np.ones((n, nm))
         self.pulse = np.zeros((n, len(self.channels)), dtype=np.int8)
         self.value = np.zeros((n, len(self.channels)))
         self.pulses_sent = np.zeros(len(self.channels), dtype=np.int64)
-        self._now_activation, self._now_capacity = self._outputs(self.state[None])
         self._last_value = np.zeros(len(self.channels))
+        self._now = np.zeros((2, nm))  # stimulated activation and capacity now (rested: 0 and 1)
+        self._now[1] = 1.0
+        self.force_kind = kernel.FORCE_VELTINK if "mu" in rows else kernel.FORCE_DING
+        f_max = getattr(self.model.params, "f_max", 1.0)
+        self.f_max = np.broadcast_to(np.asarray(f_max, float), (npairs,)).copy()
+        self._inverse = self.inverse_table or (np.zeros(2), np.zeros(2))
+        # sent pulses wait at most the delay: a ring buffer of that many pulses (and some)
+        capacity = int(math.ceil(self.delay * self.frequency)) + 4
+        self.counters = np.zeros(3, dtype=np.int64)
+        self.pending_t = np.zeros(capacity)
+        self.pending_v = np.zeros((capacity, npairs))
 
     # ------------------------------------------------------------------ per period
     def channel_values(self, fes: np.ndarray) -> np.ndarray:
         """Pulse value per channel (the protocol's unit; 0 = no pulse) for FES excitations ``fes``
         (muscles,) in [0, 1]."""
-        c = np.clip(self.command @ fes, 0.0, 1.0)
-        if self.quantity is None:
-            return (c > 0.0).astype(float)
-        if self.inverse_table is not None:
-            v = np.interp(c, *self.inverse_table)
-        else:
-            v = self.threshold + c * (self.value_max - self.threshold)
-        v = np.clip(np.maximum(v, self.threshold), 0.0, self.value_max)
-        if self.resolution > 0.0:
-            v = np.minimum(np.round(v / self.resolution) * self.resolution, self.value_max)
-        return np.where(c > 0.0, v, 0.0)
+        grid, values = self._inverse
+        return kernel.channel_values(np.asarray(fes, float), self.command, grid, values, self.inverse_table is not None,
+                                     self.quantity is not None, self.threshold, self.value_max, self.resolution)
 
     def advance(self, k: int, n: int, stop: int, fes: np.ndarray) -> None:
         """Period from step ``k`` over ``n`` steps with FES excitations ``fes`` (muscles,): fills
-        rows ``k:stop`` of the logs (``stop`` is ``k + n``, or ``k + n + 1`` for the last period)."""
-        t = self.times
-        t_start, t_end = t[k], t[k + n]
-        values = self.channel_values(fes)
-        h = t[1] - t[0] if t.size > 1 else 1.0
-        eps = 1e-9 * h  # a pulse within round-off of a step time belongs to that step
-        while self.next_pulse / self.frequency < t_end - eps:
-            ti = self.next_pulse / self.frequency
-            self.next_pulse += 1
-            row = min(k + n - 1, max(k, k + int(math.floor((ti - t_start) / h + 1e-6))))
-            sent = values > 0.0
-            self.pulse[row, sent] = 1
-            self.pulses_sent += sent
-            self._last_value = np.where(sent, values, self._last_value)
-            if sent.any():
-                self.pending_times.append(ti + self.delay)
-                self.pending_values.append(values[self.pair_channel] * self.to_model)
-        self.value[k:stop] = self._last_value
-        due = 0
-        while due < len(self.pending_times) and self.pending_times[due] < t_end:
-            due += 1
-        p_times = np.array(self.pending_times[:due], dtype=float)
-        p_values = (np.stack(self.pending_values[:due]) if due else np.zeros((0, self.pair_channel.size)))
-        del self.pending_times[:due], self.pending_values[:due]
-        p_times = np.maximum(p_times, t_start)  # (round-off only: deliveries never precede the period)
-        self.state, states = run_packed(self.model.kind, self.model.params.packed, self.state, t0=float(t_start),
-                                        sample_times=np.ascontiguousarray(t[k + 1:k + n + 1], dtype=float),
-                                        pulse_times=p_times, pulse_values=p_values, fatigue=self.model.fatigue,
-                                        max_step=5e-4, n_rows=len(self.model.state_rows))
-        act, cap = self._outputs(states)
-        self.activation[k] = self._now_activation
-        self.fatigue[k] = self._now_capacity
-        self.activation[k + 1:stop] = act[:stop - k - 1]
-        self.fatigue[k + 1:stop] = cap[:stop - k - 1]
-        self._now_activation, self._now_capacity = act[-1], cap[-1]
+        rows ``k:stop`` of the logs (``stop`` is ``k + n``, or ``k + n + 1`` for the last period).
+        One compiled call (``fes_bench.stimulation.kernel.stimulator_period``)."""
+        self._ensure_capacity(self.times[k + n] - self.times[k])
+        grid, values = self._inverse
+        kernel.stimulator_period(
+            k, n, stop, self.times, np.asarray(fes, float), self.command, grid, values, self.inverse_table is not None,
+            self.quantity is not None, self.threshold, self.value_max, self.resolution, self.to_model,
+            self.frequency, self.delay, self.pair_channel, self.mix, self.fatigue_mix, self.reached, self.f_tet,
+            self.force_kind, self.f_max, self.capacity_row, self.rested, self.model.kind, self.state,
+            self.model.params.packed, self.model.fatigue, MAX_STEP, self.counters, self.pending_t, self.pending_v,
+            self._last_value, self._now, self.activation, self.fatigue, self.pulse, self.value, self.pulses_sent)
 
-    def _outputs(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(stimulated activation, capacity), each (samples, muscles), of pair states (samples, rows, pairs)."""
-        forces = np.stack([self.model.force(s) for s in states]) if states.shape[0] else np.zeros((0, self.f_tet.size))
-        act = np.clip((forces / self.f_tet) @ self.mix.T, 0.0, 1.0)
-        cap = (states[:, self.capacity_row, :] / self.rested) @ self.fatigue_mix.T
-        cap[:, ~self.reached] = 1.0
-        return act, cap
+    def _ensure_capacity(self, period: float) -> None:
+        """Room in the ring buffer for every pulse in flight: those sent over a period of
+        ``period`` s plus those still waiting out the delay."""
+        need = int(math.ceil((period + self.delay) * self.frequency)) + 4
+        cap = self.pending_t.size
+        if need <= cap:
+            return
+        head, count = int(self.counters[kernel.C_HEAD]), int(self.counters[kernel.C_COUNT])
+        order = (head + np.arange(count)) % cap
+        times, values = np.zeros(need), np.zeros((need, self.pending_v.shape[1]))
+        times[:count], values[:count] = self.pending_t[order], self.pending_v[order]
+        self.pending_t, self.pending_v = times, values
+        self.counters[kernel.C_HEAD] = 0
 
     # ------------------------------------------------------------------ outputs
     def columns(self, rows: slice) -> dict[str, np.ndarray]:
