@@ -48,7 +48,7 @@ controller:
     lowpass_hz: 15.0
     weight_time: 0.05
     frequency_time: 0.5
-    adaptation_time: 0.3
+    adaptation_time: 0.8
     u_max: 0.6
   mapping:
     r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
@@ -82,7 +82,7 @@ variants:
         lowpass_hz: 15.0
         weight_time: 0.05
         frequency_time: 0.5
-        adaptation_time: 0.3
+        adaptation_time: 0.8
         u_max: 0.6
       mapping:
         r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}

@@ -96,7 +96,7 @@ class TremorCancellerParams:
     lowpass_hz: float = 15.0
     weight_time: float = 0.05
     frequency_time: float = 0.5
-    adaptation_time: float = 0.3
+    adaptation_time: float = 0.8
     leak_time: float = 0.0
     amplitude_floor: float = 1.0e-4
     u_max: float = 0.6

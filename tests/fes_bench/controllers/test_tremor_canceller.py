@@ -135,19 +135,20 @@ PATH_GAIN = 0.1  # rad per unit command
 @pytest.mark.parametrize("phase_error_deg,expected", [(0.0, "cancelled"), (45.0, "cancelled"), (-45.0, "cancelled"),
                                                       (180.0, "not")])
 def test_fxlms_lead_cancels_a_known_pure_delay(phase_error_deg: float, expected: str) -> None:
-    """A 5 Hz, 1.5 deg disturbance on y = d + 0.1 u(t - 80 ms): with the delay's phase in the path
-    table the residual falls below 1 % of the disturbance within 3 s (measured 0.1 %), with the phase
-    45 deg off below 20 % (measured 5 % and 11 %: filtered-x LMS converges while the error is within
-    +-90 deg, the more slowly the larger it is); with the phase 180 deg off (the command pushes with
-    the tremor) it does not cancel."""
+    """A 5 Hz, 1.5 deg disturbance on y = d + 0.1 u(t - 80 ms), default adaptation: with the delay's
+    phase in the path table the residual over 4-5 s is below 3 % of the disturbance (measured
+    1.1 %), with the phase 45 deg off below 10 % (measured 3.1 % and 3.4 %: filtered-x LMS converges
+    while the error is within +-90 deg, the more slowly the larger it is); with the phase 180 deg
+    off (the command pushes with the tremor) it does not cancel (measured 474 %)."""
     amp = math.radians(1.5)
     params = TremorCancellerParams(initial_frequency_hz=5.0, u_max=1.0, **delay_table(DELAY, PATH_GAIN, phase_error_deg))
     d = lambda s: amp * math.sin(2 * math.pi * 5.0 * s)  # noqa: E731
-    t, y, u, _ = run_loop(params, 4.0, d, delay_steps=DELAY_STEPS, gain=PATH_GAIN, offset=0.0)
-    late = t >= 3.0
+    t, y, u, _ = run_loop(params, 5.0, d, delay_steps=DELAY_STEPS, gain=PATH_GAIN, offset=0.0)
+    late = t >= 4.0
     ratio = rms(y[late]) / rms([d(s) for s in t[late]])
+    print(f"phase error {phase_error_deg} deg: residual / disturbance {ratio:.4f}")
     if expected == "cancelled":
-        assert ratio < (0.01 if phase_error_deg == 0.0 else 0.2), ratio
+        assert ratio < (0.03 if phase_error_deg == 0.0 else 0.1), ratio
         # the command is the advanced inverse of the disturbance: amplitude |d| / gain
         assert np.max(np.abs(u[late])) == pytest.approx(amp / PATH_GAIN, rel=0.15)
     else:
