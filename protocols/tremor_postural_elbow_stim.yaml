@@ -50,6 +50,7 @@ controller:
     frequency_time: 0.5
     adaptation_time: 0.8
     u_max: 0.6
+    balance: 0.15  # the biceps electrode is the stronger (docs/tremor_canceller.md, "Balance")
   mapping:
     r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
 # The stimulator (docs/stimulation.md): each channel's command is the weighted mean of the FES
@@ -84,6 +85,7 @@ variants:
         frequency_time: 0.5
         adaptation_time: 0.8
         u_max: 0.6
+        balance: 0.15
       mapping:
         r_elbow_flex: {agonists: [BRA, BIClong, BICshort], antagonists: [TRIlat, TRImed, TRIlong]}
   pid:

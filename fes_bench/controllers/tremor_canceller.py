@@ -29,7 +29,9 @@ every sample ``k`` (``dt`` s; angles in rad):
    with ``k_w = 2 / (weight_time frequency_time)`` (the frequency error then decays with time
    constant ~``frequency_time``).
 6. Command (held over the next period): ``u = c . x(phi + omega dt)``, one sample ahead;
-   ``phi <- phi + omega dt``.
+   ``phi <- phi + omega dt``; then the flexor/extensor balance ``beta``: ``u (1 - beta)`` when
+   ``u > 0``, ``u (1 + beta)`` otherwise, so that the two half-waves (one electrode each, of
+   unequal strength) leave no net slow torque.
 
 The command is a signed joint command in [-u_max, u_max] (the protocol's mapping splits it into
 agonist/antagonist excitations). It carries the tremor frequency only: no slow term.
@@ -83,6 +85,9 @@ class TremorCancellerParams:
         u_max: bound of the command amplitude ``|c|`` (unit command, in (0, 1]).
         start_time: time (s) before which the command is 0 and the weights do not adapt (the
             WFLC runs from t = 0).
+        balance: ``beta`` in (-1, 1): positive commands are scaled by ``1 - beta``, negative ones
+            by ``1 + beta`` (> 0 when the agonists' electrode is the stronger: their half-wave
+            would flex the joint on average).
         path_frequency_hz: frequencies of the secondary-path table (Hz, increasing).
         path_gain: gain of the path command -> measured angle at those frequencies (rad per
             unit command, > 0).
@@ -101,6 +106,7 @@ class TremorCancellerParams:
     amplitude_floor: float = 1.0e-4
     u_max: float = 0.6
     start_time: float = 0.0
+    balance: float = 0.0
     path_frequency_hz: Vector = PATH_FREQUENCY_HZ
     path_gain: Vector = PATH_GAIN
     path_phase_deg: Vector = PATH_PHASE_DEG
@@ -118,6 +124,8 @@ class TremorCancellerParams:
                 out.append((key, "must be a finite number >= 0"))
         if not 0 < self.u_max <= 1:
             out.append(("u_max", "must be in (0, 1]"))
+        if not -1 < self.balance < 1:
+            out.append(("balance", "must be in (-1, 1)"))
         if self.frequency_min_hz >= self.frequency_max_hz:
             out.append(("frequency_max_hz", "must be > frequency_min_hz"))
         elif not self.frequency_min_hz <= self.initial_frequency_hz <= self.frequency_max_hz:
@@ -255,8 +263,8 @@ def canceller_step(design: CancellerDesign, state: CancellerState, *, y: float, 
                    ) -> tuple[CancellerState, float, CancellerInternals]:
     """Advance one joint's canceller to the sample at ``t`` (s) with the measured angle ``y`` (rad).
 
-    Returns the new state, the command (unit command in [-u_max, u_max], for the period that starts
-    at ``t``) and the sample's internals. Pure: ``state`` is not modified.
+    Returns the new state, the command (unit command in [-1, 1], within ``u_max (1 + |beta|)``, for
+    the period that starts at ``t``) and the sample's internals. Pure: ``state`` is not modified.
     """
     p, dt = design.params, design.sample_time
     # 1. band-pass
@@ -290,6 +298,7 @@ def canceller_step(design: CancellerDesign, state: CancellerState, *, y: float, 
     # 6. command one sample ahead
     phi = (phi + omega * dt) % (2.0 * math.pi)
     u = (c1 * math.sin(phi) + c2 * math.cos(phi)) if active else 0.0
+    u = min(max(u * (1.0 - p.balance if u > 0.0 else 1.0 + p.balance), -1.0), 1.0)
     new = CancellerState(hp, lp, phi, omega, (w1, w2), (c1, c2), float(t))
     internals = CancellerInternals(omega / (2.0 * math.pi), math.hypot(w1, w2), s, d, u, math.hypot(c1, c2),
                                    math.degrees(theta))

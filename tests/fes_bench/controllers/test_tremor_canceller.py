@@ -4,7 +4,7 @@ Blocks in isolation (the band-pass, the WFLC's frequency tracking from a wrong g
 filtered-x LMS on a synthetic pure-delay loop with the lead right, 60 deg off and 180 deg off,
 the posture left alone), the parameters' checks, and one short run of
 ``protocols/tremor_postural_elbow_stim.yaml`` against the issue's bar (>= 60 % tremor band-power
-reduction in 3-12 Hz against the no-FES twin, mean pulse width <= 40 % of 500 us).
+reduction in 3-12 Hz against the no-FES twin, aim 80 %; mean pulse width <= 40 % of 500 us).
 """
 
 from __future__ import annotations
@@ -51,6 +51,8 @@ def test_registered_with_typed_frozen_params() -> None:
     ({"weight_time": -1.0}, "weight_time"),
     ({"frequency_time": float("nan")}, "frequency_time"),
     ({"leak_time": -1.0}, "leak_time"),
+    ({"balance": 1.0}, "balance"),
+    ({"balance": -1.0}, "balance"),
     ({"frequency_min_hz": 8.0, "frequency_max_hz": 4.0}, "frequency_max_hz"),
     ({"initial_frequency_hz": 20.0}, "initial_frequency_hz"),
     ({"highpass_hz": 20.0, "lowpass_hz": 15.0}, "lowpass_hz"),
@@ -155,6 +157,17 @@ def test_fxlms_lead_cancels_a_known_pure_delay(phase_error_deg: float, expected:
         assert ratio > 0.9, ratio
 
 
+def test_balance_scales_the_half_waves() -> None:
+    """beta = 0.2: the positive half-wave of the command is 1 - beta, the negative 1 + beta, of the
+    cancelling sinusoid's amplitude."""
+    amp = math.radians(1.5)
+    params = TremorCancellerParams(initial_frequency_hz=5.0, u_max=1.0, balance=0.2, **delay_table(DELAY, PATH_GAIN))
+    t, _, u, _ = run_loop(params, 5.0, lambda s: amp * math.sin(2 * math.pi * 5.0 * s), delay_steps=DELAY_STEPS,
+                          gain=PATH_GAIN, offset=0.0)
+    late = u[t >= 4.0]
+    assert late.max() / -late.min() == pytest.approx(0.8 / 1.2, rel=0.05)
+
+
 def test_slow_posture_changes_are_left_alone() -> None:
     """A 10 deg posture ramp over 2 s and then a hold: the command stays below 0.02 (the band-pass
     keeps the posture out of the canceller)."""
@@ -186,15 +199,17 @@ def stim_pulse_widths(result) -> tuple[float, float]:
 
 
 def test_stim_protocol_default_meets_the_bar() -> None:
-    """The protocol's default controller, 5 s (~15 s of test time with the no-FES twin): measured
-    93 % reduction and ~77 us mean pulse width per slot (docs/tremor_canceller.md); asserted: the
-    bar itself, >= 60 % and <= 200 us (a margin of > 30 points and > 100 us)."""
-    protocol = load_protocol(ROOT / "protocols" / "tremor_postural_elbow_stim.yaml", ["simulation.duration=5.0"])
+    """The protocol as shipped (default controller, 10 s, seed 1; ~10 s of test time with the no-FES
+    twin): measured 96.2 % reduction, 78 us mean pulse width per slot (156 us per delivered pulse).
+    Asserted: >= 80 % (the issue's aim; its bar is 60 %) and <= 200 us (40 % of 500 us)."""
+    protocol = load_protocol(ROOT / "protocols" / "tremor_postural_elbow_stim.yaml")
     assert protocol.controller.name == "tremor_canceller"
     result = run_protocol(protocol)
     tremor = result.metrics["tremor"]["r_elbow_flex"]
-    assert tremor["reduction_percent"] >= 60.0, tremor
     per_slot, per_pulse = stim_pulse_widths(result)
+    print(f"reduction {tremor['reduction_percent']:.1f} %, pulse width {per_slot:.1f} us per slot, "
+          f"{per_pulse:.1f} us per pulse")
+    assert tremor["reduction_percent"] >= 80.0, tremor
     assert per_slot <= 200.0 and per_pulse <= 500.0, (per_slot, per_pulse)
     freq = result.timeseries["controller.tremor_canceller.frequency_hz.r_elbow_flex"].to_numpy()
-    assert abs(freq[-1] - 5.0) < 0.5
+    assert abs(freq[-1] - 5.0) < 0.3
