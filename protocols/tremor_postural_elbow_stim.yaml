@@ -5,7 +5,9 @@ description: >-
   between the FES controller and the muscles: Ding 2007 twitch responses with fatigue, 40 Hz
   pulse trains, pulse width 0-500 us updated once per pulse, a 20 ms electromechanical delay, a
   biceps electrode (BIClong, BICshort) that also recruits BRA at 0.3 and a triceps electrode
-  (TRIlong, TRIlat, TRImed). Variants: none, pid, predictor, asmc.
+  (TRIlong, TRIlat, TRImed). The default controller is the tremor canceller (WFLC frequency
+  tracking + filtered-x LMS through the identified actuation lag, docs/tremor_canceller.md).
+  Variants: none, canceller, pid, predictor, predictor_5_9, asmc.
 model:
   muscle_model: thelen
   locked_joints: [r_shoulder_elev]
