@@ -61,24 +61,34 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UsageError(str(exc)) from None
     show = sys.stderr.isatty() and not args.quiet and proto.simulation.duration > 2.0
     update, close = _progress_bar(show, proto.name)
+    import time
+
+    wall0 = time.perf_counter()
     try:
         result = run_protocol(proto, progress=update, observer=sink)
     finally:
         close()
         if sink is not None:
             sink.close()
+    wall = time.perf_counter() - wall0
     write_run(result, folder)
     if not args.quiet:
-        _print_summary(result, folder)
+        _print_summary(result, folder, wall)
     return EXIT_OK
 
 
-def _print_summary(result, folder: Path) -> None:
+def _print_summary(result, folder: Path, wall: float) -> None:
+    """The run's line: the simulation loop's real-time factor, and apart from it the set-up
+    (model build, equilibrium, numba kernels loaded or compiled) and the companion runs."""
     from fes_bench.analysis.metrics import summary_rows
 
     info = result.info
-    print(f"{result.protocol.name}: {info['simulated_time_s']:.3g} s simulated in {info['wall_time_s']:.3g} s "
-          f"({info['real_time_factor']:.0f}x real time) -> {folder}")
+    setup = sum(r.info.get("setup_time_s", 0.0) for r in (result, *result.companions.values()))
+    companions = sum(r.info.get("simulation_wall_time_s", 0.0) for r in result.companions.values())
+    extra = f", no-FES twin {companions:.2g} s" if result.companions else ""
+    print(f"{result.protocol.name}: {info['simulated_time_s']:.3g} s simulated at {info['real_time_factor']:.0f}x "
+          f"real time (loop {info['simulation_wall_time_s']:.3g} s); set-up and compile {setup:.3g} s{extra}; "
+          f"{wall:.3g} s in all -> {folder}")
     rows = summary_rows(result.metrics, result.protocol.controlled_joints)
     if "tremor" in result.metrics:
         for j, block in result.metrics["tremor"].items():
