@@ -110,8 +110,9 @@ def make_controller(protocol: Protocol, engine: Engine) -> Controller:
 
 def _compiled_periods(loop: Callable, step: Any, engine: Engine, times: list[float], nsteps: int, every: int,
                       chunk: int, before: tuple, middle: tuple, after: tuple, applied_cmd: np.ndarray,
-                      report: Callable[[int, int], None]) -> None:
-    """Periods ``every, 2 every, ...`` of a run in the controller kernel's compiled ``loop``.
+                      report: Callable[[int, int], None]) -> float:
+    """Periods ``every, 2 every, ...`` of a run in the controller kernel's compiled ``loop``;
+    returns the seconds spent loading the loop (set-up, not simulation).
 
     ``chunk`` physics steps per call; after each call the engine clock and the controller's
     sample time are brought up to date and ``report(k_last, rows_done)`` is told how far the
@@ -120,6 +121,10 @@ def _compiled_periods(loop: Callable, step: Any, engine: Engine, times: list[flo
     the Python loop does.
     """
     k_next = every
+    # load the loop (numba's disk cache) with an empty call, apart from the timed periods
+    t_load = time.perf_counter()
+    loop(k_next, k_next, every, nsteps, *before, applied_cmd, *middle, engine.time, *after)
+    load = time.perf_counter() - t_load
     while k_next < nsteps:
         k_end = min(nsteps, k_next + chunk)
         status, steps, index, k_at, t_end, applied_cmd = loop(k_next, k_end, every, nsteps, *before, applied_cmd,
@@ -134,6 +139,7 @@ def _compiled_periods(loop: Callable, step: Any, engine: Engine, times: list[flo
         step.finish(times[k_last])
         k_next = k_last + every
         report(k_last, min(nsteps + 1, k_next + (1 if k_next >= nsteps else 0)))
+    return load
 
 
 class _TrueAngles:
@@ -291,6 +297,7 @@ class Simulation:
                         self.tremor_torque, False, h, engine.time, out, self.kargs[5], np.zeros(len(joints)),
                         self.meas_log, self.stimulated[:0])
         self.times = t.tolist()
+        self.loop_load_s = 0.0  # loading the compiled loop, counted as set-up
         self.compilable = (self.open_loop_cmd is None and not motors and drives.voluntary is None
                            and self.sensor.ideal and not self.observes_full and self.stimulator is None)
 
@@ -365,7 +372,7 @@ class Simulation:
             return False
         ka = self.kargs
         chunk = self.nsteps if self.progress is None and self.observer is None else self.every * self.report_every
-        _compiled_periods(
+        self.loop_load_s = _compiled_periods(
             loop, step, self.engine, self.times, self.nsteps, self.every, chunk,
             (step.state, step.ints, step.blob, step.metrics, step.command_index, step.internal_index,
              self.internal_log, self.r),
@@ -381,7 +388,7 @@ class Simulation:
             self.period(k)
             if k == 0 and self._compiled_rest():
                 break
-        loop_wall = time.perf_counter() - loop0
+        loop_wall = time.perf_counter() - loop0 - self.loop_load_s
         wall = time.perf_counter() - self.wall0
         if self.progress is not None:
             self.progress(1.0)
