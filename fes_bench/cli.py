@@ -130,7 +130,7 @@ def _is_study(path: str) -> bool:
     from fes_bench.protocol.spec import read_yaml
 
     try:
-        tree = read_yaml(path)
+        tree = read_yaml(path, copy=False)  # looked at only
     except ConfigError:
         return False
     return isinstance(tree, dict) and "base" in tree and "perturb" in tree

@@ -415,7 +415,10 @@ def parse_set(expr: str) -> tuple[tuple[str, ...], Any]:
 
 
 def apply_sets(tree: Any, sets: list[str], source: str) -> Any:
-    """Apply ``--set`` overrides to a raw YAML tree (copied), creating missing mappings."""
+    """Apply ``--set`` overrides to a raw YAML tree (copied, unless there are none), creating
+    missing mappings."""
+    if not sets:
+        return tree if tree is not None else {}
     tree = yaml_io.copy_tree(tree) if tree is not None else {}
     for expr in sets:
         try:
@@ -436,10 +439,11 @@ def apply_sets(tree: Any, sets: list[str], source: str) -> Any:
 
 
 # ----------------------------------------------------------------------------- loading
-def read_yaml(path: str | Path) -> Any:
+def read_yaml(path: str | Path, *, copy: bool = True) -> Any:
     """A configuration file, read strictly (``fes_bench.protocol.yaml_io``): ``ConfigError``
-    naming the file and line on anything malformed."""
-    return yaml_io.read_yaml(path)
+    naming the file and line on anything malformed. ``copy=False``: the parsed tree itself, to
+    look at only."""
+    return yaml_io.read_yaml(path, copy=copy)
 
 
 def load_protocol(path: str | Path, sets: list[str] | None = None, variant: str | None = None,
@@ -717,6 +721,8 @@ def _signal_file_problems(sig: Any) -> list[tuple[str, str]]:
         out.append((f"{sig.TAG}.{sub}" if sub else sig.TAG, msg))
     for f in dataclasses.fields(sig):
         child = getattr(sig, f.name)
+        if isinstance(child, tuple) and child and isinstance(child[0], (int, float)):
+            continue  # a list of numbers (e.g. a long inline trajectory) holds no signal
         children = child if isinstance(child, tuple) else (child,)
         for i, c in enumerate(children):
             if hasattr(c, "TAG") and hasattr(c, "evaluate"):

@@ -137,12 +137,13 @@ def read_text(path: str | Path, what: str = "file") -> str:
 _PARSED: dict[tuple[str, int, int, int], Any] = {}
 
 
-def read_yaml(path: str | Path) -> Any:
+def read_yaml(path: str | Path, *, copy: bool = True) -> Any:
     """Read and parse a configuration file strictly (``read_text`` + ``parse_yaml``).
 
     A file is parsed once per change: the tree is kept by path, inode, size and modification
     time, and each call returns a fresh copy (callers may edit it), so checking a study and its
-    base, or a file and then its variants, reads nothing twice.
+    base, or a file and then its variants, reads nothing twice. ``copy=False`` returns the kept
+    tree itself, for a caller that only looks (it must not edit it).
     """
     import os
 
@@ -153,17 +154,18 @@ def read_yaml(path: str | Path) -> Any:
     except OSError:
         key = None  # read_text names the problem
     if key is not None and key in _PARSED:
-        return copy_tree(_PARSED[key])
+        return copy_tree(_PARSED[key]) if copy else _PARSED[key]
     tree = parse_yaml(read_text(path), str(path))
     if key is not None:
         if len(_PARSED) >= 64:
             _PARSED.pop(next(iter(_PARSED)))
         _PARSED[key] = tree
-    return copy_tree(tree)
+    return copy_tree(tree) if copy else tree
 
 
 #: Immutable scalars a safe-loaded YAML tree holds (shared between copies).
 _SCALARS = (str, int, float, bool, type(None), bytes)
+_SCALAR_SET = frozenset(_SCALARS)
 
 
 def copy_tree(tree: Any) -> Any:
@@ -176,7 +178,7 @@ def copy_tree(tree: Any) -> Any:
     if isinstance(tree, dict):
         return {k: copy_tree(v) for k, v in tree.items()}
     if isinstance(tree, list):
-        if all(type(v) in _SCALARS for v in tree):
+        if set(map(type, tree)) <= _SCALAR_SET:  # one C-level pass over a long list of numbers
             return list(tree)
         return [copy_tree(v) for v in tree]
     if type(tree) in _SCALARS:
