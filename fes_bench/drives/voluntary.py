@@ -12,12 +12,18 @@ Modes:
 Optionally a slow voluntary ``posture_loop``: a low-gain PD on the angle error with a neural
 delay (~100 ms) standing in for the patient's own postural control; its signed output goes to
 the agonist/antagonist groups like an FES joint command.
+
+One period's excitation is ``voluntary_kernel`` (numba) over the drive's arrays (the loop's
+filtered derivative and previous sample live in small state arrays), called by
+``VoluntaryDrive.excitation`` and by the runner's compiled loops
+(``fes_bench.run.compiled_loops``), so both paths give the same excitations bit for bit.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 from scipy import optimize
 
@@ -25,6 +31,75 @@ from fes_bench.protocol.voluntary import DEFAULT_LOOP_MAPPING, VoluntaryConfig
 
 from fes_bench.plant.engine import Engine
 from fes_bench.protocol.spec import Protocol
+
+
+#: ``voluntary_kernel``'s constants, in ``blob``: kp, kd, derivative filter time, physics step.
+_B_KP, _B_KD, _B_TF, _B_H = range(4)
+#: Its integers, in ``ints``: has a posture loop (0/1), the loop's delay (physics steps).
+_I_LOOP, _I_DELAY = range(2)
+
+
+@numba.njit(cache=True, nogil=True)
+def voluntary_kernel(k, src, y, feedforward, targets, pos, neg, ints, blob, prev_k, y_prev, dy):
+    """The voluntary excitation for the period starting at physics step ``k`` (a new array).
+
+    ``feedforward[k]``, plus with a posture loop (``ints[0]``) the PD on the true angles ``y``
+    of step ``src`` (``k`` minus the delay): the derivative of ``y`` since the previous call
+    (``prev_k[0]``, ``y_prev``; ``prev_k[0] < 0`` before the first) low-passed into ``dy`` (both
+    updated in place), ``v = clip(kp (targets[src] - y) - kd dy, -1, 1)`` split to the muscles
+    as ``u = ff + pos max(v, 0) + neg max(-v, 0)`` (``pos``/``neg`` (muscles, joints)).
+    """
+    nm = feedforward.shape[1]
+    u = feedforward[k].copy()
+    if ints[_I_LOOP] == 0:
+        return u
+    nj = y.shape[0]
+    h, tf = blob[_B_H], blob[_B_TF]
+    if prev_k[0] < 0:
+        prev_k[0] = k
+        for j in range(nj):
+            y_prev[j] = y[j]
+    k0 = prev_k[0]
+    if k > k0:
+        dt = (k - k0) * h
+        alpha = dt / (tf + dt) if tf > 0 else 1.0
+        for j in range(nj):
+            raw = (y[j] - y_prev[j]) / dt
+            dy[j] = dy[j] + alpha * (raw - dy[j])
+    prev_k[0] = k
+    for j in range(nj):
+        y_prev[j] = y[j]
+    kp, kd = blob[_B_KP], blob[_B_KD]
+    vp = np.empty(nj)
+    vn = np.empty(nj)
+    for j in range(nj):
+        v = kp * (targets[src, j] - y[j]) - kd * dy[j]
+        # np.clip: NaN stays NaN
+        if v < -1.0:
+            v = -1.0
+        if v > 1.0:
+            v = 1.0
+        vp[j] = v if v > 0.0 else 0.0
+        vn[j] = -v if -v > 0.0 else 0.0
+    for i in range(nm):
+        a = 0.0
+        b = 0.0
+        for j in range(nj):
+            a += pos[i, j] * vp[j]
+            b += neg[i, j] * vn[j]
+        u[i] = u[i] + a + b
+    return u
+
+
+def voluntary_arguments(drive: "VoluntaryDrive | None", n_muscles: int, n_joints: int) -> tuple:
+    """The compiled loops' voluntary arguments: ``(has drive, feedforward, targets, pos, neg, ints,
+    blob, prev_k, y_prev, dy)``; without a drive, empty arrays of the same types."""
+    if drive is not None:
+        return (True, drive.feedforward, drive.targets, drive.pos, drive.neg, drive.ints, drive.blob,
+                drive.prev_k, drive.y_prev, drive._dy)
+    return (False, np.zeros((0, n_muscles)), np.zeros((0, n_joints)), np.zeros((n_muscles, n_joints)),
+            np.zeros((n_muscles, n_joints)), np.zeros(2, dtype=np.int64), np.zeros(4), np.full(1, -1, dtype=np.int64),
+            np.zeros(n_joints), np.zeros(n_joints))
 
 
 class VoluntaryDrive:
@@ -69,8 +144,14 @@ class VoluntaryDrive:
                     ff[:, i] = cfg.pattern[m].evaluate(t)[0]
         self.feedforward = ff + level
         self.loop = cfg.posture_loop
+        # the loop's state (voluntary_kernel): filtered derivative, previous call's step and angles
         self._dy = np.zeros(len(joints))
-        self._prev = None
+        self.prev_k = np.full(1, -1, dtype=np.int64)
+        self.y_prev = np.zeros(len(joints))
+        self.pos = np.zeros((n, len(joints)))
+        self.neg = np.zeros((n, len(joints)))
+        self.ints = np.zeros(2, dtype=np.int64)
+        self.blob = np.zeros(4)
         if self.loop is not None:
             mapping = dict(DEFAULT_LOOP_MAPPING)
             mapping.update(self.loop.mapping)
@@ -88,27 +169,18 @@ class VoluntaryDrive:
                         self.neg[muscles.index(m), c] = 1.0
             self.delay_steps = int(round(self.loop.delay / h))
             self.h = h
+            self.ints[:] = (1, self.delay_steps)
+            self.blob[:] = (self.loop.kp, self.loop.kd, self.loop.derivative_filter_time, h)
         self.jidx = list(range(len(joints)))
 
     def excitation(self, k: int, history: Any, engine: Engine) -> np.ndarray:
         """The voluntary excitation to hold over the period starting at physics step ``k``."""
-        u = self.feedforward[k].copy()
         if self.loop is None:
-            return u
+            return self.feedforward[k].copy()
         src = max(0, k - self.delay_steps)
-        y = np.array(history.all_joints(src) if hasattr(history, "all_joints") else engine.q, dtype=float)
-        if self._prev is None:
-            self._prev = (k, y)
-        k0, y0 = self._prev
-        if k > k0:
-            raw = (y - y0) / ((k - k0) * self.h)
-            tf = self.loop.derivative_filter_time
-            alpha = (k - k0) * self.h / (tf + (k - k0) * self.h) if tf > 0 else 1.0
-            self._dy += alpha * (raw - self._dy)
-        self._prev = (k, y)
-        e = self.targets[src] - y
-        v = np.clip(self.loop.kp * e - self.loop.kd * self._dy, -1.0, 1.0)
-        return u + self.pos @ np.maximum(v, 0.0) + self.neg @ np.maximum(-v, 0.0)
+        y = np.array(history.all_joints(src) if hasattr(history, "all_joints") else engine.q, dtype=np.float64)
+        return voluntary_kernel(k, src, y, self.feedforward, self.targets, self.pos, self.neg, self.ints, self.blob,
+                                self.prev_k, self.y_prev, self._dy)
 
 
 class _Geometry:

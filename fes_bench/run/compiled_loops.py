@@ -2,8 +2,9 @@
 
 A controller that offers ``compiled_step`` (see ``CompiledStep``) gets every period after the
 first run here, in one numba call (or one per chunk when a progress bar or a live viewer
-watches): each period reads the controlled angles (ideal sensor), advances the controller's
-state with its kernel, takes the command at ``command_index``, then the runner's drive
+watches): each period measures the controlled angles (the sensor's ``measure_kernel``, or the
+live angles of an ideal sensor), computes the voluntary excitation (``voluntary_kernel``, when
+the protocol has a voluntary drive), advances the controller's state with its kernel, takes the command at ``command_index``, then the runner's drive
 combination and physics (``runner.combine_advance``), the engine clock and the internals'
 rows -- the operations of the runner's Python loop, in the same order, so the results are
 identical bit for bit.
@@ -17,6 +18,7 @@ Python loop.
 
 from __future__ import annotations
 
+import os as _os
 from typing import Callable
 
 import numba
@@ -24,32 +26,90 @@ import numpy as np
 
 from fes_bench.controllers.pid import pid_kernel
 from fes_bench.controllers.predictor import predictor_kernel
+from fes_bench.drives.voluntary import voluntary_kernel
 from fes_bench.plant.engine import state_views as _engine_views
+from fes_bench.plant.sensors import measure_kernel, sample_source
 from fes_bench.run.kernels import combine_advance
+from muscles.jit import invalidate_stale_caches
+
+_HERE = _os.path.dirname(_os.path.abspath(__file__))
+# The loops inline the voluntary drive's kernel, which ``fes_bench.run.kernels``' fingerprint
+# does not cover (its own stamp, and only this module's cache files).
+invalidate_stale_caches([_HERE], [_os.path.join(_os.path.dirname(_HERE), "drives"), _os.path.abspath(__file__)],
+                        prefix="compiled_loops.", stamp_name="numba-compiled-loops.sha256")
+
+
+@numba.njit(cache=True, nogil=True)
+def observe(k, qpos, qadr, out, qcols, sensor_ideal, sensor_every, sensor_delay, noise, quantum, has_vol,
+            vol_ff, vol_targets, vol_pos, vol_neg, vol_ints, vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all,
+            vol_default):
+    """The runner's measurement and voluntary excitation at the period starting at physics step
+    ``k`` (``Simulation.period``): ``(y, vol)``. A past step's true angles are the recorded rows
+    of ``out`` (columns ``qcols``, or ``1 ..`` for every free joint), the current step's the live
+    ``qpos``."""
+    p = qadr.shape[0]
+    y = np.empty(p)
+    if sensor_ideal:
+        for j in range(p):
+            y[j] = qpos[qadr[j]]
+    else:
+        i, src = sample_source(k, sensor_every, sensor_delay)
+        if src < k:
+            for j in range(p):
+                y[j] = out[src, qcols[j]]
+        else:
+            for j in range(p):
+                y[j] = qpos[qadr[j]]
+        measure_kernel(y, noise, i, quantum)
+    if not has_vol:
+        return y, vol_default
+    nj = qadr_all.shape[0]
+    src = k - vol_ints[1]
+    if src < 0:
+        src = 0
+    yv = np.empty(nj)
+    if vol_ints[0] != 0:
+        if src < k:
+            for j in range(nj):
+                yv[j] = out[src, 1 + j]
+        else:
+            for j in range(nj):
+                yv[j] = qpos[qadr_all[j]]
+    vol = voluntary_kernel(k, src, yv, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints, vol_blob, vol_prev_k,
+                           vol_y_prev, vol_dy)
+    return y, vol
 
 
 @numba.njit(cache=True, nogil=True)
 def predictor_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
                       r, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
-                      addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr):
+                      addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr, qcols, sensor_ideal,
+                sensor_every, sensor_delay, noise, quantum, has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints,
+                vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log):
     """Periods ``k0, k0 + every, ... < k1`` of a predictor-controlled run.
 
+    The sensor's arguments (``qcols``, the controlled joints' angle columns of ``out``, to
+    ``quantum``) are ``AngleSensor.kernel_arguments``; the voluntary drive's (``has_vol`` to
+    ``vol_dy``) ``voluntary_arguments``, its excitation logged in ``vol_log`` (``vol``, zeros,
+    stands in without a drive); ``qadr_all`` the free joints' ``qpos`` addresses.
     Returns ``(status, steps, index, k, t, applied_cmd)``: on a divergence, the period ``k`` that
     diverged and the engine clock before it.
     """
     qpos = _engine_views(addr, idx)[0]
-    p = qadr.shape[0]
     no_stimulation = np.zeros((0, passive.shape[1]))  # a stimulated run takes the Python loop
     for k in range(k0, k1, every):
         n = min(every, nsteps - k)
         stop = k + n + 1 if k + n == nsteps else k + n
-        y = np.empty(p)
-        for j in range(p):
-            y[j] = qpos[qadr[j]]
+        y, vol_k = observe(k, qpos, qadr, out, qcols, sensor_ideal, sensor_every, sensor_delay, noise, quantum,
+                           has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints, vol_blob, vol_prev_k, vol_y_prev,
+                           vol_dy, qadr_all, vol)
+        if has_vol:
+            for row in range(k, stop):
+                vol_log[row, :] = vol_k
         predictor_kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
         cmd = cstate[command_index]
         status, steps, index, applied_cmd = combine_advance(
-            mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
+            mode, cmd, pos, neg, passive, vol_k, requested, applied, cmd_log, fes_log, k, stop, n,
             addr, idx, params, state, torque, tremor_torque, False, h, t, out, limits, y, meas_log, no_stimulation)
         if status != 0:
             return status, steps, index, k, t, applied_cmd
@@ -64,22 +124,26 @@ def predictor_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_in
 @numba.njit(cache=True, nogil=True)
 def pid_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
                 r, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
-                addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr):
+                addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr, qcols, sensor_ideal,
+                sensor_every, sensor_delay, noise, quantum, has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints,
+                vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log):
     """Periods ``k0, k0 + every, ... < k1`` of a PID-controlled run (``predictor_periods`` with
     ``pid_kernel``)."""
     qpos = _engine_views(addr, idx)[0]
-    p = qadr.shape[0]
     no_stimulation = np.zeros((0, passive.shape[1]))  # a stimulated run takes the Python loop
     for k in range(k0, k1, every):
         n = min(every, nsteps - k)
         stop = k + n + 1 if k + n == nsteps else k + n
-        y = np.empty(p)
-        for j in range(p):
-            y[j] = qpos[qadr[j]]
+        y, vol_k = observe(k, qpos, qadr, out, qcols, sensor_ideal, sensor_every, sensor_delay, noise, quantum,
+                           has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints, vol_blob, vol_prev_k, vol_y_prev,
+                           vol_dy, qadr_all, vol)
+        if has_vol:
+            for row in range(k, stop):
+                vol_log[row, :] = vol_k
         pid_kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
         cmd = cstate[command_index]
         status, steps, index, applied_cmd = combine_advance(
-            mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
+            mode, cmd, pos, neg, passive, vol_k, requested, applied, cmd_log, fes_log, k, stop, n,
             addr, idx, params, state, torque, tremor_torque, False, h, t, out, limits, y, meas_log, no_stimulation)
         if status != 0:
             return status, steps, index, k, t, applied_cmd

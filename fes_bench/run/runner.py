@@ -24,7 +24,7 @@ import pandas as pd
 from fes_bench.protocol.spec import Protocol, steps_per_period
 from fes_bench.controllers import CONTROLLERS, Controller, ControllerContext, Observation, ReferenceSample
 from fes_bench.controllers.base import OBSERVES_FULL_STATE
-from fes_bench.drives.voluntary import VoluntaryDrive
+from fes_bench.drives.voluntary import VoluntaryDrive, voluntary_arguments
 from fes_bench.plant.engine import Engine, record_buffer
 from fes_bench.analysis.metrics import effort_metrics, total_variation_rate, tracking_metrics
 from fes_bench.analysis.stimulation import stimulation_metrics
@@ -187,8 +187,8 @@ class Simulation:
     is one loop of ``period(k)``: measure, command, drives, combine, advance, record.
 
     ``period`` is the only stepping path. When nothing in Python takes part in a period (the
-    controller offers a compiled step, the sensor is ideal, no voluntary drive or open-loop or
-    torque input, output feedback), every period after the first runs in the controller's
+    controller offers a compiled step, no open-loop or torque input, output feedback, no
+    stimulator; the sensor and the voluntary drive are compiled kernels), every period after the first runs in the controller's
     compiled loop (``fes_bench.run.compiled_loops``): the same operations in the same order,
     compiled, so the results are identical bit for bit.
     """
@@ -298,8 +298,10 @@ class Simulation:
                         self.meas_log, self.stimulated[:0])
         self.times = t.tolist()
         self.loop_load_s = 0.0  # loading the compiled loop, counted as set-up
-        self.compilable = (self.open_loop_cmd is None and not motors and drives.voluntary is None
-                           and self.sensor.ideal and not self.observes_full and self.stimulator is None)
+        self.compilable = (self.open_loop_cmd is None and not motors and not self.observes_full
+                           and self.stimulator is None)
+        # the true angles' columns in ``out`` (after time), for the compiled loops' sensor
+        self.qcols = 1 + jidx
 
     # ------------------------------------------------------------------ the stepping path
     def period(self, k: int) -> None:
@@ -378,7 +380,9 @@ class Simulation:
              self.internal_log, self.r),
             (self.mode, self.pos, self.neg, self.passive, self.zeros_m, self.requested, self.applied, self.cmd_log,
              self.fes_log, ka[0], ka[1], ka[2], ka[3], self.torque, self.tremor_torque, self.h),
-            (self.out, ka[5], self.meas_log, self.qadr_ctrl), self.applied_cmd, self.report)
+            (self.out, ka[5], self.meas_log, self.qadr_ctrl, self.qcols, *self.sensor.kernel_arguments(),
+             *voluntary_arguments(self.drives.voluntary, len(self.engine.muscle_names), len(self.engine.joint_names)),
+             self.engine._qadr, self.vol_log), self.applied_cmd, self.report)
         return True
 
     def run(self) -> RunResult:
