@@ -29,7 +29,8 @@ from fes_bench.controllers.predictor import predictor_kernel
 from fes_bench.drives.voluntary import voluntary_kernel
 from fes_bench.plant.engine import state_views as _engine_views
 from fes_bench.plant.sensors import measure_kernel, sample_source
-from fes_bench.run.kernels import combine_advance
+from fes_bench.run.kernels import combine_advance, fes_excitation
+from fes_bench.stimulation.kernel import stimulator_period
 from muscles.jit import invalidate_stale_caches
 
 _HERE = _os.path.dirname(_os.path.abspath(__file__))
@@ -85,7 +86,7 @@ def predictor_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_in
                       r, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
                       addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr, qcols, sensor_ideal,
                 sensor_every, sensor_delay, noise, quantum, has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints,
-                vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log):
+                vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log, has_stim, stim, stimulated):
     """Periods ``k0, k0 + every, ... < k1`` of a predictor-controlled run.
 
     The sensor's arguments (``qcols``, the controlled joints' angle columns of ``out``, to
@@ -96,7 +97,7 @@ def predictor_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_in
     diverged and the engine clock before it.
     """
     qpos = _engine_views(addr, idx)[0]
-    no_stimulation = np.zeros((0, passive.shape[1]))  # a stimulated run takes the Python loop
+    no_stimulation = np.zeros((0, passive.shape[1]))
     for k in range(k0, k1, every):
         n = min(every, nsteps - k)
         stop = k + n + 1 if k + n == nsteps else k + n
@@ -108,9 +109,12 @@ def predictor_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_in
                 vol_log[row, :] = vol_k
         predictor_kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
         cmd = cstate[command_index]
+        if has_stim:  # the stimulator's period (Simulation.period's order: after the command)
+            stimulator_period(k, n, stop, fes_excitation(mode, cmd, pos, neg)[1], *stim)
         status, steps, index, applied_cmd = combine_advance(
             mode, cmd, pos, neg, passive, vol_k, requested, applied, cmd_log, fes_log, k, stop, n,
-            addr, idx, params, state, torque, tremor_torque, False, h, t, out, limits, y, meas_log, no_stimulation)
+            addr, idx, params, state, torque, tremor_torque, False, h, t, out, limits, y, meas_log,
+            stimulated if has_stim else no_stimulation)
         if status != 0:
             return status, steps, index, k, t, applied_cmd
         t += steps * h
@@ -126,11 +130,11 @@ def pid_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, i
                 r, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
                 addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr, qcols, sensor_ideal,
                 sensor_every, sensor_delay, noise, quantum, has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints,
-                vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log):
+                vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log, has_stim, stim, stimulated):
     """Periods ``k0, k0 + every, ... < k1`` of a PID-controlled run (``predictor_periods`` with
     ``pid_kernel``)."""
     qpos = _engine_views(addr, idx)[0]
-    no_stimulation = np.zeros((0, passive.shape[1]))  # a stimulated run takes the Python loop
+    no_stimulation = np.zeros((0, passive.shape[1]))
     for k in range(k0, k1, every):
         n = min(every, nsteps - k)
         stop = k + n + 1 if k + n == nsteps else k + n
@@ -142,9 +146,12 @@ def pid_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, i
                 vol_log[row, :] = vol_k
         pid_kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
         cmd = cstate[command_index]
+        if has_stim:  # the stimulator's period (Simulation.period's order: after the command)
+            stimulator_period(k, n, stop, fes_excitation(mode, cmd, pos, neg)[1], *stim)
         status, steps, index, applied_cmd = combine_advance(
             mode, cmd, pos, neg, passive, vol_k, requested, applied, cmd_log, fes_log, k, stop, n,
-            addr, idx, params, state, torque, tremor_torque, False, h, t, out, limits, y, meas_log, no_stimulation)
+            addr, idx, params, state, torque, tremor_torque, False, h, t, out, limits, y, meas_log,
+            stimulated if has_stim else no_stimulation)
         if status != 0:
             return status, steps, index, k, t, applied_cmd
         t += steps * h

@@ -33,7 +33,7 @@ from fes_bench.plant.sensors import AngleSensor
 from fes_bench.run.compiled_loops import compiled_loop
 from fes_bench.run.load import controller_params, protocol_from_tree
 from fes_bench.run.kernels import MODE_JOINT, MODE_MUSCLE, MODE_OPEN_LOOP, MODE_OTHER, combine_advance, fes_excitation
-from fes_bench.stimulation import Stimulator
+from fes_bench.stimulation import Stimulator, no_stimulator_arguments
 
 #: Controller internals recorded as top-level columns (not under ``controller.<name>``).
 TOP_LEVEL_INTERNALS = ("reference_model.", "prediction.")
@@ -298,8 +298,7 @@ class Simulation:
                         self.meas_log, self.stimulated[:0])
         self.times = t.tolist()
         self.loop_load_s = 0.0  # loading the compiled loop, counted as set-up
-        self.compilable = (self.open_loop_cmd is None and not motors and not self.observes_full
-                           and self.stimulator is None)
+        self.compilable = (self.open_loop_cmd is None and not motors and not self.observes_full)
         # the true angles' columns in ``out`` (after time), for the compiled loops' sensor
         self.qcols = 1 + jidx
 
@@ -382,8 +381,15 @@ class Simulation:
              self.fes_log, ka[0], ka[1], ka[2], ka[3], self.torque, self.tremor_torque, self.h),
             (self.out, ka[5], self.meas_log, self.qadr_ctrl, self.qcols, *self.sensor.kernel_arguments(),
              *voluntary_arguments(self.drives.voluntary, len(self.engine.muscle_names), len(self.engine.joint_names)),
-             self.engine._qadr, self.vol_log), self.applied_cmd, self.report)
+             self.engine._qadr, self.vol_log, *self._stimulator_arguments()), self.applied_cmd, self.report)
         return True
+
+    def _stimulator_arguments(self) -> tuple:
+        """``(has_stim, stim, stimulated)`` of the compiled loops."""
+        if self.stimulator is None:
+            return False, no_stimulator_arguments(len(self.engine.muscle_names)), self.stimulated
+        self.stimulator.ensure_capacity(self.every * self.h)
+        return True, self.stimulator.kernel_arguments(), self.stimulated
 
     def run(self) -> RunResult:
         """Every period, then the time series, metrics and run info."""

@@ -58,7 +58,7 @@ def channel_values(fes, command, inverse_grid, inverse_values, use_inverse, has_
 
 
 @numba.njit(cache=True, nogil=True)
-def stimulator_period(k, n, stop, t, fes, command, inverse_grid, inverse_values, use_inverse, has_quantity,
+def stimulator_period(k, n, stop, fes, t, command, inverse_grid, inverse_values, use_inverse, has_quantity,
                       threshold, vmax, resolution, to_model, frequency, delay, pair_channel, mix, fatigue_mix,
                       reached, f_tet, force_kind, f_max, capacity_row, rested, kind, x, packed, fatigue, max_step,
                       counters, pending_t, pending_v, last_value, now, act_log, cap_log, pulse_log, value_log, sent):

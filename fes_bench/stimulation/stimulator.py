@@ -86,6 +86,7 @@ class Stimulator:
                                      where=weight_sum[:, None] > 0)
         self.command = channel_command_matrix(config, self.muscles)
         self.state = self.model.initial_state(npairs)
+        self.packed = np.array(self.model.params.packed)  # writable: one array type for every caller
         rows = self.model.state_rows
         self.capacity_row = rows.index("mu") if "mu" in rows else rows.index("a")
         self.rested = self.state[self.capacity_row].copy()
@@ -135,14 +136,24 @@ class Stimulator:
         rows ``k:stop`` of the logs (``stop`` is ``k + n``, or ``k + n + 1`` for the last period).
         One compiled call (``fes_bench.stimulation.kernel.stimulator_period``)."""
         self._ensure_capacity(self.times[k + n] - self.times[k])
+        kernel.stimulator_period(k, n, stop, np.asarray(fes, float), *self.kernel_arguments())
+
+    def kernel_arguments(self) -> tuple:
+        """The arguments of ``kernel.stimulator_period`` after ``(k, n, stop, fes)``, for a caller
+        that runs the period itself (the runner's compiled loops); the arrays are the live state.
+        Call ``_ensure_capacity`` for the longest period first."""
         grid, values = self._inverse
-        kernel.stimulator_period(
-            k, n, stop, self.times, np.asarray(fes, float), self.command, grid, values, self.inverse_table is not None,
-            self.quantity is not None, self.threshold, self.value_max, self.resolution, self.to_model,
-            self.frequency, self.delay, self.pair_channel, self.mix, self.fatigue_mix, self.reached, self.f_tet,
-            self.force_kind, self.f_max, self.capacity_row, self.rested, self.model.kind, self.state,
-            self.model.params.packed, self.model.fatigue, MAX_STEP, self.counters, self.pending_t, self.pending_v,
-            self._last_value, self._now, self.activation, self.fatigue, self.pulse, self.value, self.pulses_sent)
+        return (self.times, self.command, grid, values, self.inverse_table is not None, self.quantity is not None,
+                float(self.threshold), float(self.value_max), float(self.resolution), float(self.to_model),
+                self.frequency, self.delay, self.pair_channel, self.mix, self.fatigue_mix, self.reached, self.f_tet,
+                int(self.force_kind), self.f_max, int(self.capacity_row), self.rested, int(self.model.kind), self.state,
+                self.packed, bool(self.model.fatigue), float(MAX_STEP), self.counters, self.pending_t, self.pending_v,
+                self._last_value, self._now, self.activation, self.fatigue, self.pulse, self.value, self.pulses_sent)
+
+    def ensure_capacity(self, period: float) -> None:
+        """Room for the pulses in flight over periods of up to ``period`` s (public: the runner's
+        compiled loops call the kernel directly)."""
+        self._ensure_capacity(period)
 
     def _ensure_capacity(self, period: float) -> None:
         """Room in the ring buffer for every pulse in flight: those sent over a period of
@@ -171,3 +182,14 @@ class Stimulator:
             cols[f"fes_activation.{m}"] = self.activation[rows, i]
             cols[f"fatigue.{m}"] = self.fatigue[rows, i]
         return cols
+
+
+def no_stimulator_arguments(n_muscles: int) -> tuple:
+    """Stand-ins of ``Stimulator.kernel_arguments`` for a run without a stimulator: the same
+    types (one compiled loop for both), never used."""
+    f = np.zeros(0)
+    f2 = np.zeros((0, 0))
+    i = np.zeros(0, dtype=np.int64)
+    return (f, f2, f, f, False, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, i, f2, f2, np.zeros(0, dtype=np.bool_), f, 0, f, 0,
+            f, 0, f2, f2, False, 0.0, np.zeros(3, dtype=np.int64), f, f2, f, np.zeros((2, n_muscles)),
+            np.zeros((0, n_muscles)), np.zeros((0, n_muscles)), np.zeros((0, 0), dtype=np.int8), f2, i)

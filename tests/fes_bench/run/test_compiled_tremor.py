@@ -36,6 +36,9 @@ CASES = [
     # a slower sensor (sample and hold), a sensor delay and quantisation on top of the noise
     ("tremor_postural_elbow.yaml", "pid", ["sensors.rate_hz=250.0", "sensors.delay=0.003",
                                             "sensors.quantization=0.1"]),
+    # through the stimulator (issue 16): its period runs inside the compiled loop too
+    ("tremor_postural_elbow_stim.yaml", "pid", []),
+    ("tremor_postural_elbow_stim.yaml", "predictor", []),
 ]
 
 
@@ -61,7 +64,7 @@ def _run(name: str, variant: str | None, sets: list[str], monkeypatch: pytest.Mo
 
 @pytest.mark.parametrize("name,variant,sets", CASES,
                          ids=["postural_elbow", "postural_elbow_pid", "kinetic_elbow_pid", "postural_arm26",
-                              "postural_elbow_pid_slow_delayed_quantised_sensor"])
+                              "postural_elbow_pid_slow_delayed_quantised_sensor", "stim_pid", "stim_predictor"])
 def test_tremor_compiled_loop_is_the_python_loop_bit_for_bit(name, variant, sets, monkeypatch) -> None:
     fast, loops = _run(name, variant, sets, monkeypatch, compiled=True)
     assert loops >= 2  # the loading call and the periods after the first
@@ -74,6 +77,9 @@ def test_tremor_compiled_loop_is_the_python_loop_bit_for_bit(name, variant, sets
     for c in a.columns:
         assert np.array_equal(a[c].to_numpy(), b[c].to_numpy()), c
     assert json.dumps(fast.metrics, sort_keys=True) == json.dumps(slow.metrics, sort_keys=True)
+    pulses = [c for c in a.columns if c.startswith("stim.") and c.endswith(".pulse")]
+    if "stim" in name:  # the stimulator did act, in the compiled loop
+        assert pulses and sum(int(a[c].sum()) for c in pulses) > 10
     # the loop is live: the measured angle is not the true one (noise), the voluntary drive varies
     joint = fast.protocol.controlled_joints[0]
     assert not np.array_equal(a[f"measured.{joint}"].to_numpy(), a[f"q.{joint}"].to_numpy())
