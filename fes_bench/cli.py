@@ -175,6 +175,10 @@ def cmd_list(args: argparse.Namespace) -> int:
             print(f"  {n:<{width}}  {d}")
 
     section("muscle models", [(n, c.description) for n, c in sorted(muscle_models().items())])
+    from muscles.stimulation import stimulation_models
+
+    section("stimulation models", [(n, f"{c.description} (reads the {c.modulation.replace('_', ' ')})")
+                                   for n, c in sorted(stimulation_models().items())])
     section("arm models", [("arm26", "OpenSim Arm26: 2 DOF, 6 muscles over MuJoCo spatial tendons")])
     section("controllers", [(n, c.description) for n, c in CONTROLLERS.items()])
     section("reference signals", [(n, c.description) for n, c in SIGNALS.items()])

@@ -75,7 +75,8 @@ def test_shipped_protocol_runs(path, tmp_path):
 def test_list_shows_registries_and_protocols(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    for needle in ("thelen", "millard", "open_loop", "pid", "sine", "tanh", "pid_elbow_sine.yaml"):
+    for needle in ("thelen", "millard", "open_loop", "pid", "sine", "tanh", "pid_elbow_sine.yaml", "stimulation models",
+                   "ding2007", "veltink1992", "tremor_canceller", "tremor_postural_elbow_stim.yaml"):
         assert needle in out
 
 
