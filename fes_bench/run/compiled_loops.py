@@ -1,4 +1,4 @@
-"""The runner's compiled loops over whole controller periods, one per controller kernel.
+"""The runner's compiled loop over whole controller periods, for every controller kernel.
 
 A controller that offers ``compiled_step`` (see ``CompiledStep``) gets every period after the
 first run here, in one numba call (or one per chunk when a progress bar or a live viewer
@@ -9,15 +9,16 @@ combination and physics (``runner.combine_advance``), the engine clock and the i
 rows -- the operations of the runner's Python loop, in the same order, so the results are
 identical bit for bit.
 
-Each loop is a module-level function that calls its kernel by name: numba caches such a
-function on disk, while a closure over a kernel would be recompiled in every process (the
-closure's cell, a dispatcher, pickles differently each time, so the cache key never
-matches). A new compiled controller adds its loop to ``LOOPS``; without one, it runs in the
-Python loop.
+The loop is one module-level function that calls the kernels by name, chosen by an integer:
+numba caches such a function on disk, while a closure over a kernel would be recompiled in every
+process (the closure's cell, a dispatcher, pickles differently each time, so the cache key never
+matches). A new compiled controller adds its kernel's branch and its ``LOOPS`` entry; without
+one, it runs in the Python loop.
 """
 
 from __future__ import annotations
 
+import functools
 import os as _os
 from typing import Callable
 
@@ -81,13 +82,19 @@ def observe(k, qpos, qadr, out, qcols, sensor_ideal, sensor_every, sensor_delay,
     return y, vol
 
 
+#: The controller kernels ``controller_periods`` runs, by its first argument.
+KERNEL_PREDICTOR, KERNEL_PID = 0, 1
+
+
 @numba.njit(cache=True, nogil=True)
-def predictor_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
+def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
                       r, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
                       addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr, qcols, sensor_ideal,
                 sensor_every, sensor_delay, noise, quantum, has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints,
                 vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log, has_stim, stim, stimulated):
-    """Periods ``k0, k0 + every, ... < k1`` of a predictor-controlled run.
+    """Periods ``k0, k0 + every, ... < k1`` of a run whose controller kernel is ``which``
+    (``KERNEL_PREDICTOR``: ``predictor_kernel``, ``KERNEL_PID``: ``pid_kernel``; they share a
+    signature).
 
     The sensor's arguments (``qcols``, the controlled joints' angle columns of ``out``, to
     ``quantum``) are ``AngleSensor.kernel_arguments``; the voluntary drive's (``has_vol`` to
@@ -107,44 +114,10 @@ def predictor_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_in
         if has_vol:
             for row in range(k, stop):
                 vol_log[row, :] = vol_k
-        predictor_kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
-        cmd = cstate[command_index]
-        if has_stim:  # the stimulator's period (Simulation.period's order: after the command)
-            stimulator_period(k, n, stop, fes_excitation(mode, cmd, pos, neg)[1], *stim)
-        status, steps, index, applied_cmd = combine_advance(
-            mode, cmd, pos, neg, passive, vol_k, requested, applied, cmd_log, fes_log, k, stop, n,
-            addr, idx, params, state, torque, tremor_torque, False, h, t, out, limits, y, meas_log,
-            stimulated if has_stim else no_stimulation)
-        if status != 0:
-            return status, steps, index, k, t, applied_cmd
-        t += steps * h
-        for c in range(internal_index.shape[0]):
-            v = cstate[internal_index[c]]
-            for row in range(k, stop):
-                internal_log[row, c] = v
-    return 0, 0, 0, k1, t, applied_cmd
-
-
-@numba.njit(cache=True, nogil=True)
-def pid_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
-                r, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
-                addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr, qcols, sensor_ideal,
-                sensor_every, sensor_delay, noise, quantum, has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints,
-                vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log, has_stim, stim, stimulated):
-    """Periods ``k0, k0 + every, ... < k1`` of a PID-controlled run (``predictor_periods`` with
-    ``pid_kernel``)."""
-    qpos = _engine_views(addr, idx)[0]
-    no_stimulation = np.zeros((0, passive.shape[1]))
-    for k in range(k0, k1, every):
-        n = min(every, nsteps - k)
-        stop = k + n + 1 if k + n == nsteps else k + n
-        y, vol_k = observe(k, qpos, qadr, out, qcols, sensor_ideal, sensor_every, sensor_delay, noise, quantum,
-                           has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints, vol_blob, vol_prev_k, vol_y_prev,
-                           vol_dy, qadr_all, vol)
-        if has_vol:
-            for row in range(k, stop):
-                vol_log[row, :] = vol_k
-        pid_kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
+        if which == KERNEL_PREDICTOR:
+            predictor_kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
+        else:
+            pid_kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
         cmd = cstate[command_index]
         if has_stim:  # the stimulator's period (Simulation.period's order: after the command)
             stimulator_period(k, n, stop, fes_excitation(mode, cmd, pos, neg)[1], *stim)
@@ -163,7 +136,8 @@ def pid_periods(k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, i
 
 
 #: Controller kernel -> its compiled loop.
-LOOPS: dict[Callable, Callable] = {predictor_kernel: predictor_periods, pid_kernel: pid_periods}
+LOOPS: dict[Callable, Callable] = {predictor_kernel: functools.partial(controller_periods, KERNEL_PREDICTOR),
+                                   pid_kernel: functools.partial(controller_periods, KERNEL_PID)}
 
 
 def compiled_loop(kernel: Callable) -> Callable | None:

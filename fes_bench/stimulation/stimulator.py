@@ -135,13 +135,13 @@ class Stimulator:
         """Period from step ``k`` over ``n`` steps with FES excitations ``fes`` (muscles,): fills
         rows ``k:stop`` of the logs (``stop`` is ``k + n``, or ``k + n + 1`` for the last period).
         One compiled call (``fes_bench.stimulation.kernel.stimulator_period``)."""
-        self._ensure_capacity(self.times[k + n] - self.times[k])
+        self.ensure_capacity(self.times[k + n] - self.times[k])
         kernel.stimulator_period(k, n, stop, np.asarray(fes, float), *self.kernel_arguments())
 
     def kernel_arguments(self) -> tuple:
         """The arguments of ``kernel.stimulator_period`` after ``(k, n, stop, fes)``, for a caller
         that runs the period itself (the runner's compiled loops); the arrays are the live state.
-        Call ``_ensure_capacity`` for the longest period first."""
+        Call ``ensure_capacity`` for the longest period first."""
         grid, values = self._inverse
         return (self.times, self.command, grid, values, self.inverse_table is not None, self.quantity is not None,
                 float(self.threshold), float(self.value_max), float(self.resolution), float(self.to_model),
@@ -151,11 +151,6 @@ class Stimulator:
                 self._last_value, self._now, self.activation, self.fatigue, self.pulse, self.value, self.pulses_sent)
 
     def ensure_capacity(self, period: float) -> None:
-        """Room for the pulses in flight over periods of up to ``period`` s (public: the runner's
-        compiled loops call the kernel directly)."""
-        self._ensure_capacity(period)
-
-    def _ensure_capacity(self, period: float) -> None:
         """Room in the ring buffer for every pulse in flight: those sent over a period of
         ``period`` s plus those still waiting out the delay."""
         need = int(math.ceil((period + self.delay) * self.frequency)) + 4
