@@ -28,31 +28,16 @@ from fes_bench.studies.execute import (VOLATILE_COLUMNS, DaskExecutor, dask_tls_
 from fes_bench.studies.run import run_study
 from fes_bench.studies.spec import load_study
 
+from test_studies import BASE, STUDY as SMALL_STUDY  # the same base protocol and study
+
 DASHBOARD_PORT = 8787
 
-BASE = {
-    "name": "pid_elbow_short",
-    "simulation": {"duration": 0.3, "timestep": 0.001, "seed": 0},
-    "model": {"muscle_model": "thelen", "locked_joints": ["r_shoulder_elev"], "initial_activation": 0.05,
-              "initial_posture": {"units": "deg", "angles": {"r_elbow_flex": 90.0}}},
-    "reference": {"r_elbow_flex": {"units": "deg", "signal": {"sine": {"amplitude": 25.0, "angular_frequency": 1.0,
-                                                                        "offset": 90.0}}}},
-    "controller": {"name": "pid", "rate_hz": 1000.0, "params": {"kp": 3.0, "ki": 6.0, "kd": 0.15},
-                   "mapping": {"r_elbow_flex": {"agonists": ["BRA"], "antagonists": ["TRIlat", "TRImed"]}}},
-    "sensors": {"noise_std": 0.05, "units": "deg"},
-}
-#: 4 patients x 2 controllers, 0.3 s runs; the 1e7 N half diverges within ms (as in test_studies).
-STUDY = {
-    "name": "tiny",
-    "base": "base.yaml",
-    "perturb": {
-        "muscles.*.max_isometric_force": {"values": [700.0, 1.0e7], "per_muscle": "together"},
-        "bodies.r_ulna_radius_hand.mass": {"relative": [-0.2, 0.2], "levels": 2},
-    },
-    "sampling": {"method": "grid", "seed": 3},
-    "controllers": ["pid", {"name": "pid", "label": "pid_soft", "params": {"kp": 1.5}}],
-    "summary": {"rank_by": "r_elbow_flex.all.rms_error_deg", "worst": 1},
-}
+#: 4 patients x 2 controllers, 0.3 s runs: test_studies' study with two mass levels (its 1e7 N
+#: half diverges within ms).
+STUDY = {**SMALL_STUDY, "name": "tiny",
+         "perturb": {**SMALL_STUDY["perturb"],
+                     "bodies.r_ulna_radius_hand.mass": {"relative": [-0.2, 0.2], "levels": 2}},
+         "summary": {"rank_by": "r_elbow_flex.all.rms_error_deg", "worst": 1}}
 
 #: Every TLS key of Dask's config, unset (so the user's own Dask config cannot leak in).
 NO_TLS = {"distributed.comm.require-encryption": None, "distributed.comm.tls.ca-file": None,
