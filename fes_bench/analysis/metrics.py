@@ -10,7 +10,6 @@ import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from scipy import signal as sps
 
 
 def error_block(e: np.ndarray, direction: float = 0.0) -> dict[str, float]:
@@ -93,6 +92,7 @@ def band_power(x: np.ndarray, fs: float, band: Sequence[float], nperseg: int | N
     the integral of the PSD over the band in x's units squared: a sinusoid of amplitude A
     inside the band gives A^2/2. Returns (power, peak_hz, f, psd).
     """
+    from scipy import signal as sps  # here, not at import (~2 s): most importers never filter
     x = np.asarray(x, float)
     if nperseg is None:
         nperseg = int(min(x.size, max(256, round(4 * fs))))  # 0.25 Hz resolution when long enough
@@ -118,6 +118,7 @@ class TrailingBandPower:
     """
 
     def __init__(self, rate_hz: float, n: int, band: Sequence[float], window_s: float = 1.0):
+        from scipy import signal as sps  # here, not at import (~2 s): most importers never filter
         if not rate_hz > 2.0 * band[1]:
             raise ValueError(f"band power: the row rate {rate_hz:g} Hz must exceed twice the band's "
                              f"upper edge ({band[1]:g} Hz)")
@@ -129,6 +130,7 @@ class TrailingBandPower:
 
     def push(self, rows: np.ndarray) -> np.ndarray:
         """Band power (N, n), in the signals' units squared, at each new row of ``rows`` (N, n)."""
+        from scipy import signal as sps  # here, not at import (~2 s): most importers never filter
         x = np.asarray(rows, dtype=float)
         if len(x) == 0:
             return np.zeros_like(x)
@@ -151,6 +153,7 @@ def peak_to_peak(x: np.ndarray, fs: float, band: Sequence[float]) -> float:
     The median over 1 s windows of (max - min) of the band-passed signal, robust to the
     filter's edge transients (the first and last 0.5 s are dropped when the record allows).
     """
+    from scipy import signal as sps  # here, not at import (~2 s): most importers never filter
     lo, hi = band
     nyq = fs / 2.0
     hi = min(hi, 0.95 * nyq)
@@ -168,6 +171,7 @@ def peak_to_peak(x: np.ndarray, fs: float, band: Sequence[float]) -> float:
 
 def lowpass(x: np.ndarray, fs: float, cutoff_hz: float) -> np.ndarray:
     """Zero-phase 4th-order Butterworth low-pass (voluntary component of a trajectory)."""
+    from scipy import signal as sps  # here, not at import (~2 s): most importers never filter
     sos = sps.butter(4, cutoff_hz / (fs / 2.0), btype="low", output="sos")
     return sps.sosfiltfilt(sos, np.asarray(x, float))
 

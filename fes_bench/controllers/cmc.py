@@ -55,7 +55,7 @@ import numba
 import numpy as np
 
 from muscles import kernels as mk
-from muscles.jit import invalidate_stale_caches
+from muscles.jit import invalidate_stale_caches, kernel
 from muscles.activation import activation_step
 
 from fes_bench.controllers.base import (
@@ -83,7 +83,7 @@ def _drop_stale_caches() -> None:
 
 _drop_stale_caches()
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit = kernel
 
 
 # ----------------------------------------------------------------------------- control law

@@ -6,11 +6,12 @@ Plain loops: numba's BLAS/LAPACK wrappers cost a microsecond or more per call on
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from muscles.jit import kernel
 
-@numba.njit(cache=True, nogil=True)
+
+@kernel
 def solve_in_place(a: np.ndarray, b: np.ndarray) -> bool:
     """Solve ``a x = b`` (``b`` with one column per right-hand side) by Gaussian elimination
     with partial pivoting, overwriting ``b`` with ``x`` (and ``a``); False if singular."""

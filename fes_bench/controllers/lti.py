@@ -10,7 +10,6 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
-import scipy.linalg
 
 #: Roots closer than this to the imaginary axis count as on it (relative to the root size).
 _AXIS_TOLERANCE = 1e-9
@@ -92,6 +91,7 @@ def discretize_hold(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray,
     ``v`` is linear on the step (first-order hold); ``G0 + G1`` is the zero-order-hold input
     matrix. ``b`` may be a vector (one input) or a matrix (one column per input).
     """
+    import scipy.linalg  # here, not at import: loading a protocol never needs it
     a = np.atleast_2d(np.asarray(a, dtype=float))
     b_in = np.asarray(b, dtype=float)
     b2 = b_in.reshape(a.shape[0], -1)

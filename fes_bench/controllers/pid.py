@@ -16,8 +16,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-import numba
 import numpy as np
+
+from muscles.jit import kernel
 
 from fes_bench.controllers.base import (CompiledStep, Controller, ControllerContext, Observation, ReferenceSample,
                                         register_controller)
@@ -30,7 +31,7 @@ _B_KP, _B_KI, _B_KD, _B_ALPHA, _B_DT, _B_FF, _B_LIMIT = range(7)
 _Z_INTEGRAL, _Z_Y_PREV, _Z_DY, _Z_V, _Z_E = range(5)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _sign(x):
     """``np.sign`` of a float (NaN for NaN)."""
     if x > 0.0:
@@ -42,7 +43,7 @@ def _sign(x):
     return x
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def pid_kernel(z, y, applied, r, integrate, ints, blob, metrics):
     """One PID sample: advance the state vector ``z`` (5 n: integral, y_prev, dy, v, e) in place.
 

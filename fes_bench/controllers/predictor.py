@@ -67,8 +67,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping, NamedTuple, Sequence, Union
 
-import numba
 import numpy as np
+
+from muscles.jit import kernel
 
 from fes_bench.controllers.base import (
     OBSERVES_JOINT_ANGLE,
@@ -829,7 +830,7 @@ def _internals(design: PredictorDesign, z: np.ndarray) -> PredictorInternals:
 # --------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _regressor(
     phi: np.ndarray, a_p: np.ndarray, wy: np.ndarray, y: float, wu: np.ndarray, n: int, m: int
 ) -> float:
@@ -853,7 +854,7 @@ def _regressor(
     return rho
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def predictor_kernel(
     z: np.ndarray,
     y_new: np.ndarray,

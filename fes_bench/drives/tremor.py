@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from typing import ClassVar, Sequence
 
 import numpy as np
-from scipy import signal as sps
 
 from fes_bench.protocol.tremor import EXTENSORS, FLEXORS, TremorModel, register_tremor
 
@@ -35,6 +34,7 @@ def _onset_ramp(t: np.ndarray, onset: float, ramp: float) -> np.ndarray:
 
 def _slow_noise(t: np.ndarray, bandwidth_hz: float, rng: np.random.Generator) -> np.ndarray:
     """Zero-mean, unit-std Gaussian noise low-passed to ``bandwidth_hz`` (slow modulation)."""
+    from scipy import signal as sps  # here, not at import: loading a protocol never needs it
     if t.size < 8:
         return np.zeros_like(t)
     dt = float(t[1] - t[0])
@@ -223,6 +223,7 @@ class TorqueTremor(TremorModel):
         return []
 
     def generate(self, t, muscles, joints, rng):
+        from scipy import signal as sps  # here, not at import: loading a protocol never needs it
         env = _onset_ramp(t, self.onset, self.ramp)
         if self.kind == "sine":
             tau = self.amplitude * np.sin(2 * np.pi * self.frequency_hz * t)

@@ -23,9 +23,9 @@ from __future__ import annotations
 
 from typing import Any
 
-import numba
 import numpy as np
-from scipy import optimize
+
+from muscles.jit import kernel
 
 from fes_bench.protocol.voluntary import DEFAULT_LOOP_MAPPING, VoluntaryConfig
 
@@ -39,7 +39,7 @@ _B_KP, _B_KD, _B_TF, _B_H = range(4)
 _I_LOOP, _I_DELAY = range(2)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def voluntary_kernel(k, src, y, feedforward, targets, pos, neg, ints, blob, prev_k, y_prev, dy):
     """The voluntary excitation for the period starting at physics step ``k`` (a new array).
 
@@ -204,6 +204,7 @@ def hold_excitations(engine: Engine, q: np.ndarray, geometry: _Geometry | None =
     tendon Jacobian). At steady state excitation equals activation. Raises ``ValueError`` when no
     activation pattern can hold the posture.
     """
+    from scipy import optimize  # here, not at import: loading a protocol never needs it
     import mujoco
 
     from arm_models.arm26 import ARM26_JOINTS

@@ -47,7 +47,7 @@ from fes_bench.plant.mujoco_ffi import mj_step1, mj_step2
 import os as _os
 
 import muscles as _muscles
-from muscles.jit import invalidate_stale_caches
+from muscles.jit import invalidate_stale_caches, kernel
 
 _HERE = _os.path.dirname(_os.path.abspath(__file__))
 # The compiled kernels of this package inline the muscle kernels (numba checks only its own file).
@@ -113,7 +113,7 @@ N_STATE_ROWS = 6
 _A_MODEL, _A_DATA, _A_QPOS, _A_QVEL, _A_CTRL, _A_TEN_LENGTH, _A_TEN_VELOCITY = range(7)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def state_views(addr, idx):
     qpos = numba.carray(_as_float_ptr(addr[_A_QPOS]), idx[_H_NQ])
     qvel = numba.carray(_as_float_ptr(addr[_A_QVEL]), idx[_H_NV])
@@ -131,7 +131,7 @@ def state_views(addr, idx):
     return qpos, qvel, ctrl, ten_len, ten_vel, qadr, dadr, tendon_ids, act_ids, motor_ids, kinds
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def total_activation(neural, stimulated):
     """Activation of a muscle driven by its own neural drive and by FES at once (both in [0, 1]).
 
@@ -142,7 +142,7 @@ def total_activation(neural, stimulated):
     return neural + stimulated - neural * stimulated
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _update_muscles_after_step(kinds, params, state, ten_len, ten_vel, tendon_ids, u, h):
     a = state[S_ACTIVATION]
     s = state[S_STIMULATED]
@@ -158,7 +158,7 @@ def _update_muscles_after_step(kinds, params, state, ten_len, ten_vel, tendon_id
         state[S_TENDON_FORCE, i] = mk.tendon_force(kinds[i], params[i], act, lf[i], lmt, vmt)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _check(qpos, qvel, qadr, dadr, params, state, limits):
     for j in range(qadr.shape[0]):
         if not np.isfinite(qpos[qadr[j]]):
@@ -176,7 +176,7 @@ def _check(qpos, qvel, qadr, dadr, params, state, limits):
     return _OK, 0
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _record(out, row, t, qpos, qvel, qadr, dadr, u, state, torque):
     nj = qadr.shape[0]
     nm = state.shape[1]
@@ -197,7 +197,7 @@ def _record(out, row, t, qpos, qvel, qadr, dadr, u, state, torque):
         out[row, c + j] = torque[j]
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def advance_steps(addr, idx, params, state, u, stimulated, torque, nsteps, h, t0, out, row0, limits, record_every):
     """Advance ``nsteps`` physics steps; row ``row0 + k`` of ``out`` gets the state at t_k.
 
@@ -241,14 +241,14 @@ def advance_steps(addr, idx, params, state, u, stimulated, torque, nsteps, h, t0
     return _OK, nsteps, 0
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@kernel(parallel=True)
 def advance_batch(addr, idx, params, state, u, torque, nsteps, h, t0, out, limits, record_every, status):
     """``advance_steps`` for every instance b in parallel (``addr``, ``params``, ``state`` per instance)."""
     none = np.zeros((0, state.shape[2]))
     for i in numba.prange(addr.shape[0]):
         b = np.int64(i)
         code, step, index = advance_steps(addr[b], idx, params[b], state[b], u[b], none, torque[b], nsteps, h, t0, out[b],
-                                     0, limits, record_every)
+                                     int(0), limits, record_every)  # int(0): not a literal (one specialisation)
         status[b, 0] = code
         status[b, 1] = step
         status[b, 2] = index

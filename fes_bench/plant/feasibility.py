@@ -23,7 +23,6 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 
 import mujoco
 import numpy as np
-from scipy import optimize
 
 from arm_models.arm26 import ARM26_JOINTS, ARM26_MUSCLES, MomentArms
 from muscles.properties import P_MINIMUM_ACTIVATION
@@ -128,6 +127,7 @@ class StaticArm:
 
     def capacity(self, posture: Mapping[str, float] | Sequence[float] | np.ndarray) -> HoldingCapacity:
         """The static moment capacity at ``posture`` (free joints, rad)."""
+        from scipy import optimize  # here, not at import: loading a protocol never needs it
         q = self._posture(posture)
         full = np.array([self._locked.get(j, 0.0) for j in ARM26_JOINTS])
         full[self._jcols] = q

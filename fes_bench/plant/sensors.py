@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from muscles.jit import kernel
 
 from fes_bench.protocol.spec import SensorConfig, steps_per_period
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def sample_source(step, every, delay_steps):
     """(sample index, source step) of the measurement at physics step ``step``: the latest sample
     ``i = step // every``, the true angle ``delay_steps`` before it (step 0 at the earliest)."""
@@ -30,7 +31,7 @@ def sample_source(step, every, delay_steps):
     return i, (src if src > 0 else 0)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def measure_kernel(y, noise, i, quantum):
     """The true angles ``y`` of sample ``i`` into the measurement, in place: plus the sample's
     noise row ``noise[i]`` (no rows: no noise), rounded to ``quantum`` (half to even, as

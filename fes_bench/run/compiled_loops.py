@@ -22,7 +22,6 @@ import functools
 import os as _os
 from typing import Callable
 
-import numba
 import numpy as np
 
 from fes_bench.controllers.pid import pid_kernel
@@ -32,7 +31,7 @@ from fes_bench.plant.engine import state_views as _engine_views
 from fes_bench.plant.sensors import measure_kernel, sample_source
 from fes_bench.run.kernels import combine_advance, fes_excitation
 from fes_bench.stimulation.kernel import stimulator_period
-from muscles.jit import invalidate_stale_caches
+from muscles.jit import invalidate_stale_caches, kernel
 
 _HERE = _os.path.dirname(_os.path.abspath(__file__))
 # The loops inline the voluntary drive's kernel, which ``fes_bench.run.kernels``' fingerprint
@@ -41,7 +40,7 @@ invalidate_stale_caches([_HERE], [_os.path.join(_os.path.dirname(_HERE), "drives
                         prefix="compiled_loops.", stamp_name="numba-compiled-loops.sha256")
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def observe(k, qpos, qadr, out, qcols, sensor_ideal, sensor_every, sensor_delay, noise, quantum, has_vol,
             vol_ff, vol_targets, vol_pos, vol_neg, vol_ints, vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all,
             vol_default):
@@ -86,7 +85,7 @@ def observe(k, qpos, qadr, out, qcols, sensor_ideal, sensor_every, sensor_delay,
 KERNEL_PREDICTOR, KERNEL_PID = 0, 1
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
                       r, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
                       addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr, qcols, sensor_ideal,
@@ -114,16 +113,19 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
         if has_vol:
             for row in range(k, stop):
                 vol_log[row, :] = vol_k
+        # Flags as run-time bools (``bool(...)``), not literals: the kernels are also called from
+        # Python (the first period, ``combine_advance`` from the Python loop), where a flag is a
+        # plain bool, and a literal would compile each of them a second time (cold start).
         if which == KERNEL_PREDICTOR:
-            predictor_kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
+            predictor_kernel(cstate, y, applied_cmd, r[k], bool(True), ints, blob, acc)
         else:
-            pid_kernel(cstate, y, applied_cmd, r[k], True, ints, blob, acc)
+            pid_kernel(cstate, y, applied_cmd, r[k], bool(True), ints, blob, acc)
         cmd = cstate[command_index]
         if has_stim:  # the stimulator's period (Simulation.period's order: after the command)
             stimulator_period(k, n, stop, fes_excitation(mode, cmd, pos, neg)[1], *stim)
         status, steps, index, applied_cmd = combine_advance(
             mode, cmd, pos, neg, passive, vol_k, requested, applied, cmd_log, fes_log, k, stop, n,
-            addr, idx, params, state, torque, tremor_torque, False, h, t, out, limits, y, meas_log,
+            addr, idx, params, state, torque, tremor_torque, bool(False), h, t, out, limits, y, meas_log,
             stimulated if has_stim else no_stimulation)
         if status != 0:
             return status, steps, index, k, t, applied_cmd

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import os as _os
 
-import numba
 import numpy as np
 
 import muscles as _muscles
 from fes_bench.plant.engine import advance_steps
-from muscles.jit import invalidate_stale_caches
+from muscles.jit import invalidate_stale_caches, kernel
 
 _HERE = _os.path.dirname(_os.path.abspath(__file__))
 _PACKAGE = _os.path.dirname(_HERE)
@@ -28,7 +27,7 @@ invalidate_stale_caches([_HERE], [_os.path.dirname(_os.path.abspath(_muscles.__f
 MODE_JOINT, MODE_MUSCLE, MODE_OTHER, MODE_OPEN_LOOP = 0, 1, 2, 3
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def fes_excitation(mode, cmd, pos, neg):
     """(applied command, FES excitation per muscle) of a controller command.
 
@@ -53,7 +52,7 @@ def fes_excitation(mode, cmd, pos, neg):
     return applied_cmd, fes
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, stimulated):
     """Command -> FES excitations -> total drive, clipped; logs filled for rows k:stop.
 
@@ -76,7 +75,7 @@ def combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_
     return applied_cmd
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def combine_advance(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, k, stop, n,
                     addr, idx, params, state, torque, tremor_torque, command_torque, h, t0, out, limits, y, meas_log,
                     stimulated):
@@ -97,6 +96,8 @@ def combine_advance(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_l
         for row in range(k, stop):
             for c in range(torque.shape[1]):
                 torque[row, c] = tremor_torque[row, c] + applied_cmd[c]
+    # ``int(1)``: a run-time int, as ``Engine.advance`` passes from Python (a literal 1 would
+    # compile ``advance_steps`` a second time)
     status, steps, index = advance_steps(addr, idx, params, state, applied[k:stop], stimulated[k:stop],
-                                         torque[k:stop], n, h, t0, out, k, limits, 1)
+                                         torque[k:stop], n, h, t0, out, k, limits, int(1))
     return status, steps, index, applied_cmd

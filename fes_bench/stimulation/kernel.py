@@ -12,11 +12,10 @@ from __future__ import annotations
 import math
 import os as _os
 
-import numba
 import numpy as np
 
 import muscles as _muscles
-from muscles.jit import invalidate_stale_caches
+from muscles.jit import invalidate_stale_caches, kernel
 from muscles.stimulation import kernels as sk
 
 _HERE = _os.path.dirname(_os.path.abspath(__file__))
@@ -28,7 +27,7 @@ FORCE_DING, FORCE_VELTINK = 0, 1
 C_NEXT_PULSE, C_HEAD, C_COUNT = range(3)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def channel_values(fes, command, inverse_grid, inverse_values, use_inverse, has_quantity, threshold, vmax,
                    resolution):
     """Pulse value per channel (the protocol's unit, 0 = no pulse) for FES excitations ``fes``
@@ -57,7 +56,7 @@ def channel_values(fes, command, inverse_grid, inverse_values, use_inverse, has_
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def stimulator_period(k, n, stop, fes, t, command, inverse_grid, inverse_values, use_inverse, has_quantity,
                       threshold, vmax, resolution, to_model, frequency, delay, pair_channel, mix, fatigue_mix,
                       reached, f_tet, force_kind, f_max, capacity_row, rested, kind, x, packed, fatigue, max_step,
