@@ -115,6 +115,10 @@ class PID(Controller):
         alpha = dt / (p.derivative_filter_time + dt) if p.derivative_filter_time > 0 else 1.0
         self._blob = np.array([p.kp, p.ki, p.kd, alpha, dt, p.feedforward, p.limit], dtype=np.float64)
         self._ints = np.zeros(0, dtype=np.int64)
+        # read-only, as the predictor's: the controllers' compiled loop (one for every kernel) and
+        # the kernels then compile once for both (a writable array is another type to numba)
+        self._blob.setflags(write=False)
+        self._ints.setflags(write=False)
         self._acc = np.zeros(0)
         self._z = np.zeros(5 * n)
         # views of the state vector

@@ -20,6 +20,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 import pandas as pd
+from numba.core import event as numba_event
 
 from fes_bench.protocol.spec import Protocol, steps_per_period
 from fes_bench.controllers import CONTROLLERS, Controller, ControllerContext, Observation, ReferenceSample
@@ -140,6 +141,25 @@ def _compiled_periods(loop: Callable, step: Any, engine: Engine, times: list[flo
         k_next = k_last + every
         report(k_last, min(nsteps + 1, k_next + (1 if k_next >= nsteps else 0)))
     return load
+
+
+class _KernelTime(numba_event.Listener):
+    """Seconds numba holds its compiler lock (``s``) while installed: loading kernels from its
+    cache or compiling them, which a run counts as set-up, not simulation, wherever it happens
+    (the first period's kernels compile on a cold cache)."""
+
+    def __init__(self) -> None:
+        self.depth, self.t0, self.s = 0, 0.0, 0.0
+
+    def on_start(self, event) -> None:
+        if self.depth == 0:
+            self.t0 = time.perf_counter()
+        self.depth += 1
+
+    def on_end(self, event) -> None:
+        self.depth -= 1
+        if self.depth == 0:
+            self.s += time.perf_counter() - self.t0
 
 
 class _TrueAngles:
@@ -393,12 +413,16 @@ class Simulation:
 
     def run(self) -> RunResult:
         """Every period, then the time series, metrics and run info."""
+        kernels = _KernelTime()  # numba's loading and compiling in the loop: set-up
         loop0 = time.perf_counter()
-        for k in range(0, self.nsteps, self.every):
-            self.period(k)
-            if k == 0 and self._compiled_rest():
-                break
-        loop_wall = time.perf_counter() - loop0 - self.loop_load_s
+        with numba_event.install_listener("numba:compiler_lock", kernels):
+            for k in range(0, self.nsteps, self.every):
+                self.period(k)
+                if k == 0 and self._compiled_rest():
+                    break
+        # the compiled loop's loading call (``loop_load_s``) is numba's loading, inside ``kernels``
+        # when numba loads or compiles: the larger of the two, neither counted twice
+        loop_wall = time.perf_counter() - loop0 - max(kernels.s, self.loop_load_s)
         wall = time.perf_counter() - self.wall0
         if self.progress is not None:
             self.progress(1.0)
