@@ -53,6 +53,10 @@ controller:
 variants:
   none:
     controller: {name: none}
+  arm_canceller:
+    controller:
+      name: arm_canceller
+      rate_hz: 1000.0
   pid:
     controller:
       name: pid

@@ -19,6 +19,6 @@ _HERE = _os.path.dirname(_os.path.abspath(__file__))
 _invalidate([_HERE], [_os.path.dirname(_os.path.abspath(_muscles.__file__)), _HERE],
             stamp_name="controllers-numba-sources.sha256")
 
-from fes_bench.controllers import asmc, cmc, none, open_loop, pid, predictor, tremor_canceller  # noqa: E402,F401  (registration)
+from fes_bench.controllers import arm_canceller, asmc, cmc, none, open_loop, pid, predictor, tremor_canceller  # noqa: E402,F401  (registration)
 
 __all__ = ["CONTROLLERS", "Controller", "ControllerContext", "Observation", "ReferenceSample", "register_controller"]
