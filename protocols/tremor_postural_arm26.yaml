@@ -4,7 +4,8 @@ description: >-
   and elbow 90 deg with static holding excitations and a slow voluntary loop (100 ms delay); a
   5 Hz oscillatory drive alternates between the flexors (BRA, BIClong, BICshort) and the extensors
   (TRIlat, TRImed, TRIlong), and through the biarticular BIClong and TRIlong it shakes the shoulder
-  too. FES sees only the measured joint angles. Variants: none, pid (both joints), predictor (elbow), predictor_mimo, asmc.
+  too. FES sees only the measured joint angles. Default FES: arm_canceller (both joints).
+  Variants: none, pid (both joints), predictor (elbow), predictor_mimo, asmc.
 model:
   muscle_model: thelen
   initial_posture:
@@ -36,27 +37,17 @@ tremor:
 sensors:
   noise_std: 0.05
   units: deg
-# Default FES controller: the tremor-tuned predictor on the elbow (the best of the variants here,
-# docs/predictor.md "Whole arm"); the shoulder is left to the patient. Every free joint is scored.
+# Default FES controller: the whole-arm canceller (docs/arm_canceller.md): a slow joint-space
+# posture hold plus a feed-forward canceller at the tremor frequency through the identified 2x2
+# path (coupling included), its joint torques distributed to the six muscles by their moment arms.
+# Its defaults (posture gains, path table) were identified on this protocol. Every free joint is
+# scored; the other controllers are variants (fes-bench run --variant NAME).
 controller:
-  name: predictor
+  name: arm_canceller
   rate_hz: 1000.0
-  joints: [r_elbow_flex]
-  params:
-    filter_polynomial: [1, 12, 54, 108, 81]
-    control_polynomial: [1, 9, 27, 27, 0]
-    gamma: 400000.0
-    k_c: 0.35
-    h0: 0.1
-  mapping:
-    r_elbow_flex: {agonists: [BRA, BICshort], antagonists: [TRIlat, TRImed]}
 variants:
   none:
     controller: {name: none}
-  arm_canceller:
-    controller:
-      name: arm_canceller
-      rate_hz: 1000.0
   pid:
     controller:
       name: pid

@@ -18,7 +18,7 @@ Per sample ``k`` (``dt`` s; angles in rad, torques in N m), with ``y`` the measu
 
 1. Band-pass (2nd-order Butterworth high-pass ``highpass_hz``, low-pass ``lowpass_hz``):
    ``s = H(z) y``, the residual tremor; low-pass (``posture_lowpass_hz``): ``y_p``, the posture.
-2. Posture hold (PID on ``y_p``): ``tau_p = kp (r - y_p) + ki int (r - y_p) dt - kd dy_p/dt``,
+2. Posture hold (PID on ``y_p``): ``tau_p = kp (r - y_p) + ki int (r - y_p) dt + kd (rdot - dy_p/dt)``,
    the integral bounded so that ``|ki int| <= posture_torque_max``.
 3. One oscillator, phase ``phi`` and frequency ``omega``, shared by the joints (one tremor
    drives both). Secondary path ``S(w) = H(e^{j w dt}) G(w)`` (J, J) complex and its regularised
@@ -333,9 +333,10 @@ def initial_state(design: ArmCancellerDesign, y0: Sequence[float], t0: float = 0
 
 
 def arm_canceller_step(design: ArmCancellerDesign, state: ArmCancellerState, *, y: Sequence[float],
-                       r: Sequence[float], t: float) -> tuple[ArmCancellerState, ArmCancellerOutput]:
+                       r: Sequence[float], rdot: Sequence[float], t: float
+                       ) -> tuple[ArmCancellerState, ArmCancellerOutput]:
     """Advance the canceller to the sample at ``t`` (s): measured angles ``y`` (J,) rad, reference
-    ``r`` (J,) rad. Returns the new state and the joint torques (N m) for the period that starts
+    ``r`` (J,) rad and its rate ``rdot`` (J,) rad/s. Returns the new state and the joint torques (N m) for the period that starts
     at ``t`` (steps 1-6 of the module docstring). Pure: ``state`` is not modified."""
     p, dt, n = design.params, design.sample_time, design.n_joints
     hp_states, lp_states, pf_states, s, posture = [], [], [], [], []
@@ -357,7 +358,7 @@ def arm_canceller_step(design: ArmCancellerDesign, state: ArmCancellerState, *, 
         zmax = design.integral_max[i]
         z = min(max(state.integral[i] + e * dt, -zmax), zmax)
         integral.append(z)
-        tau_p.append(design.kp[i] * e + design.ki[i] * z - design.kd[i] * dyp)
+        tau_p.append(design.kp[i] * e + design.ki[i] * z + design.kd[i] * (rdot[i] - dyp))
     # 3. path at the current frequency
     phi, omega = state.phase, state.omega
     rot = cmath.exp(1j * phi)
@@ -475,7 +476,8 @@ class ArmCanceller(Controller):
         if self._k and self._k % self._every == 0:
             self._a = self.torque_matrix(self._state.posture)
         self._k += 1
-        self._state, out = arm_canceller_step(self.design, self._state, y=obs.q.tolist(), r=ref.r.tolist(), t=t)
+        self._state, out = arm_canceller_step(self.design, self._state, y=obs.q.tolist(), r=ref.r.tolist(),
+                                                 rdot=ref.rdot.tolist(), t=t)
         self._out = out
         self._tau[:] = out.torque
         extra = self.extra_torque(t)

@@ -231,10 +231,16 @@ def hold_excitations(engine: Engine, q: np.ndarray, geometry: _Geometry | None =
     def residual(a: np.ndarray) -> np.ndarray:
         return (r.T @ forces(a) - gravity) / 10.0  # N m scaled to ~1
 
-    res = optimize.minimize(lambda a: float(a @ a), np.full(len(amin), 0.1), jac=lambda a: 2 * a,
-                            constraints=[{"type": "eq", "fun": residual}],
-                            bounds=list(zip(amin, np.ones_like(amin))), method="SLSQP",
-                            options={"ftol": 1e-10, "maxiter": 200})
+    # SLSQP's line search can stall ("Positive directional derivative for linesearch") on the
+    # finite-difference Jacobian of the equilibrium forces at a posture it can hold; a restart from
+    # another uniform activation then converges. Only when every start fails is the posture refused.
+    for start in (0.1, 0.3, 0.05, 0.5):
+        res = optimize.minimize(lambda a: float(a @ a), np.full(len(amin), start), jac=lambda a: 2 * a,
+                                constraints=[{"type": "eq", "fun": residual}],
+                                bounds=list(zip(amin, np.ones_like(amin))), method="SLSQP",
+                                options={"ftol": 1e-10, "maxiter": 200})
+        if res.success and np.max(np.abs(residual(res.x))) <= 1e-4:
+            break
     if not res.success or np.max(np.abs(residual(res.x))) > 1e-4:
         raise ValueError(f"voluntary.hold_posture: no activation pattern holds the posture "
                          f"{np.degrees(q).round(2).tolist()} deg against gravity ({res.message})")
