@@ -55,6 +55,7 @@ controller:
   name: arm_canceller
   rate_hz: 1000.0
   params:
+    frequency_weights: [0.0, 1.0]
     posture_lowpass_hz: 2.0
     posture_kp: [5.0, 10.0]
     posture_ki: [2.0, 10.0]

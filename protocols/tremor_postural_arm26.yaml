@@ -45,6 +45,10 @@ sensors:
 controller:
   name: arm_canceller
   rate_hz: 1000.0
+  params:
+    # the frequency from the elbow's tremor alone: the shoulder's is a tenth of it, and on a
+    # patient unlike the nominal one its reconstruction is mostly path error (docs/arm_canceller.md)
+    frequency_weights: [0.0, 1.0]
 variants:
   none:
     controller: {name: none}

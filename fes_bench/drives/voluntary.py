@@ -231,12 +231,23 @@ def hold_excitations(engine: Engine, q: np.ndarray, geometry: _Geometry | None =
     def residual(a: np.ndarray) -> np.ndarray:
         return (r.T @ forces(a) - gravity) / 10.0  # N m scaled to ~1
 
-    # SLSQP's line search can stall ("Positive directional derivative for linesearch") on the
-    # finite-difference Jacobian of the equilibrium forces at a posture it can hold; a restart from
-    # another uniform activation then converges. Only when every start fails is the posture refused.
-    for start in (0.1, 0.3, 0.05, 0.5):
+    # SLSQP's line search can stall ("Positive directional derivative for linesearch") at a posture
+    # the muscles can hold: its default finite-difference step (1.5e-8) differences equilibrium
+    # forces solved to 1e-8 F0, so the constraint Jacobian is noise. The first attempt stays as it
+    # always was (shipped results unchanged); a failed one is retried with the Jacobian by central
+    # differences of 1e-4 (each force depends on its own muscle's activation only: a diagonal),
+    # from several uniform starts. Only when every attempt fails is the posture refused.
+    def jacobian(a: np.ndarray) -> np.ndarray:
+        h = 1e-4
+        lo, hi = np.maximum(a - h, amin), np.minimum(a + h, 1.0)
+        slope = (forces(hi) - forces(lo)) / np.maximum(hi - lo, 1e-12)
+        return (r.T * slope) / 10.0
+
+    attempts = [(0.1, None), (0.1, jacobian), (0.3, jacobian), (0.05, jacobian), (0.5, jacobian)]
+    for start, jac in attempts:
+        constraint = {"type": "eq", "fun": residual} if jac is None else {"type": "eq", "fun": residual, "jac": jac}
         res = optimize.minimize(lambda a: float(a @ a), np.full(len(amin), start), jac=lambda a: 2 * a,
-                                constraints=[{"type": "eq", "fun": residual}],
+                                constraints=[constraint],
                                 bounds=list(zip(amin, np.ones_like(amin))), method="SLSQP",
                                 options={"ftol": 1e-10, "maxiter": 200})
         if res.success and np.max(np.abs(residual(res.x))) <= 1e-4:

@@ -32,7 +32,7 @@ CASES = [
     ("tremor_postural_elbow.yaml", None, []),
     ("tremor_postural_elbow.yaml", "pid", []),
     ("tremor_kinetic_elbow.yaml", "pid", []),
-    ("tremor_postural_arm26.yaml", None, []),
+    ("tremor_postural_arm26.yaml", "predictor", []),
     # a slower sensor (sample and hold), a sensor delay and quantisation on top of the noise
     ("tremor_postural_elbow.yaml", "pid", ["sensors.rate_hz=250.0", "sensors.delay=0.003",
                                             "sensors.quantization=0.1"]),

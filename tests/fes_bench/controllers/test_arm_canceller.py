@@ -1,0 +1,158 @@
+"""The whole-arm canceller's blocks (``fes_bench.controllers.arm_canceller``).
+
+References: the module docstring's steps 1-6 (``docs/arm_canceller.md``); the WFLC of Riviere,
+Rader & Thakor 1998 (frequency locks onto a sinusoid); the filtered-x LMS with the inverse path
+(the residual's phasor decays as ``exp(-t / adaptation_time)`` for every joint at once when the
+path is right, however coupled it is). Synthetic plants here are phasor plants: the joint
+angles' tremor-frequency component is ``Re((D + G C) e^{j phi})`` for the path ``G`` and the
+canceller's current phasors ``C``, so convergence is tested apart from the arm.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+
+import numpy as np
+import pytest
+
+from fes_bench.controllers.arm_canceller import (ArmCancellerDesign, ArmCancellerParams, arm_canceller_step,
+                                                 initial_state, path_matrix)
+
+DT = 0.001
+R = (math.radians(10.0), math.radians(90.0))
+ZERO = (0.0, 0.0)
+
+
+@pytest.mark.parametrize("change,key", [
+    ({"initial_frequency_hz": 20.0}, "initial_frequency_hz"),
+    ({"frequency_min_hz": 8.0, "frequency_max_hz": 4.0}, "frequency_max_hz"),
+    ({"highpass_hz": 20.0}, "lowpass_hz"),
+    ({"lowpass_hz": 600.0}, "lowpass_hz"),
+    ({"adaptation_time": 0.0}, "adaptation_time"),
+    ({"torque_max": (1.0, 2.0, 3.0)}, "torque_max"),
+    ({"torque_max": (0.0,)}, "torque_max"),
+    ({"posture_kp": (-1.0,)}, "posture_kp"),
+    ({"frequency_weights": (0.0, 0.0)}, "frequency_weights"),
+    ({"path_gain": ((1.0, 0.0, 0.0),) * 8}, "path_gain"),
+    ({"path_phase_deg": ((0.0,) * 4,) * 3}, "path_phase_deg"),
+    ({"path_frequency_hz": (3.0, 2.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0)}, "path_frequency_hz"),
+    ({"regularization": -1.0}, "regularization"),
+])
+def test_bad_parameters_are_named(change: dict, key: str) -> None:
+    problems = ArmCancellerParams(**change).problems(2, DT)
+    assert key in [k for k, _ in problems], problems
+    with pytest.raises(ValueError, match=key):
+        ArmCancellerDesign.from_params(ArmCancellerParams(**change), DT, 2)
+
+
+def test_defaults_are_valid_for_one_and_two_joints() -> None:
+    assert ArmCancellerParams().problems(2, DT) == []
+    one = ArmCancellerParams(path_gain=((0.004,),) * 8, path_phase_deg=((-130.0,),) * 8)
+    assert one.problems(1, DT) == []
+
+
+def test_path_matrix_reads_the_table() -> None:
+    p = ArmCancellerParams()
+    k = p.path_frequency_hz.index(5.0)
+    g = path_matrix(p, 5.0, 2).ravel()
+    np.testing.assert_allclose(np.abs(g), p.path_gain[k], rtol=1e-12)
+    np.testing.assert_allclose(np.degrees(np.angle(g)), (np.array(p.path_phase_deg[k]) + 180.0) % 360.0 - 180.0,
+                               atol=1e-9)
+    # between two rows: the gain is interpolated linearly
+    g45 = np.abs(path_matrix(p, 4.5, 2).ravel())
+    np.testing.assert_allclose(g45, 0.5 * (np.array(p.path_gain[k - 1]) + np.array(p.path_gain[k])), rtol=1e-12)
+
+
+def test_tabulated_inverse_inverts_the_secondary_path() -> None:
+    d = ArmCancellerDesign.from_params(ArmCancellerParams(), DT, 2)
+    for omega in 2 * math.pi * np.array([3.0, 4.2, 5.0, 7.7, 12.0]):
+        s, m = d.path(omega)
+        prod = np.array(m).reshape(2, 2) @ np.array(s).reshape(2, 2)
+        # regularisation 1e-3 of tr(S^H S)/2: the product is the identity within a few 1e-3
+        np.testing.assert_allclose(prod, np.eye(2), atol=0.02)
+
+
+def test_wflc_locks_onto_the_tremor_frequency() -> None:
+    """From 6 Hz, a 5 Hz tremor of Arm26's size (shoulder 0.1 deg, elbow 1 deg) is found within
+    2 % in 3 s (frequency_time 1 s); cancelling frozen."""
+    p = ArmCancellerParams(start_time=0.0, adaptation_time=1e12)
+    d = ArmCancellerDesign.from_params(p, DT, 2)
+    st = initial_state(d, R)
+    for k in range(3000):
+        t = k * DT
+        y = (R[0] + 0.0017 * math.sin(2 * math.pi * 5 * t), R[1] + 0.017 * math.sin(2 * math.pi * 5 * t + 1.0))
+        st, out = arm_canceller_step(d, st, y=y, r=R, rdot=ZERO, t=t)
+    assert abs(out.frequency_hz - 5.0) < 0.1
+    assert all(abs(c) < 1e-6 for c in st.c)  # adaptation_time 1e12: frozen
+
+
+def _phasor_plant(d: ArmCancellerDesign, g: np.ndarray, tremor: np.ndarray, seconds: float,
+                  ) -> tuple[np.ndarray, list[float]]:
+    """Run the canceller on the phasor plant ``y = r + Re((D + G C) e^{j phi})``; returns the final
+    residual phasor ``D + G C`` and its norm every 0.5 s."""
+    st = initial_state(d, R)
+    norms = []
+    for k in range(int(seconds / DT)):
+        t = k * DT
+        residual = tremor + g @ np.array(st.c)
+        rot = cmath.exp(1j * st.phase)
+        y = tuple(R[i] + (residual[i] * rot).real for i in range(2))
+        st, _ = arm_canceller_step(d, st, y=y, r=R, rdot=ZERO, t=t)
+        if k % 500 == 0:
+            norms.append(float(np.linalg.norm(residual)))
+    return tremor + g @ np.array(st.c), norms
+
+
+def test_mimo_lms_cancels_a_coupled_tremor_at_both_joints() -> None:
+    """Tremor phasors of Arm26's size through the identified 5 Hz path (the band-pass's response
+    included, as the canceller sees it): both joints' residuals fall below 3 % of their tremor in
+    3 s (adaptation_time 0.25 s: e^-12 in theory; the ripple of the 2 phi terms and the
+    posture loop's share leave a little)."""
+    p = ArmCancellerParams(start_time=0.0, initial_frequency_hz=5.0, frequency_time=1e9)
+    d = ArmCancellerDesign.from_params(p, DT, 2)
+    g = np.array(d.path(2 * math.pi * 5.0)[0]).reshape(2, 2)
+    tremor = np.array([0.0017 * cmath.exp(0.4j), 0.017 * cmath.exp(-1.1j)])
+    final, norms = _phasor_plant(d, g, tremor, 3.0)
+    assert abs(final[0]) < 0.03 * abs(tremor[0]), final
+    assert abs(final[1]) < 0.03 * abs(tremor[1]), final
+    assert norms[2] < norms[0]  # it decays, not only ends small
+
+
+def test_the_inverse_path_gives_both_joints_one_rate() -> None:
+    """With the coupled path inverted, both joints' residuals decay at the one rate
+    ``1 / adaptation_time`` (measured after 1 s = 4 time constants: 3.9 % and 4.0 %). Told a
+    diagonal path instead (the coupling G_se, G_es dropped), the LMS still converges on this
+    plant, but the shoulder, whose tremor is a tenth of the elbow's and mostly comes through the
+    coupling, lags: 16 % left after 1 s, four times the coupled design's."""
+    true = ArmCancellerParams(start_time=0.0, initial_frequency_hz=5.0, frequency_time=1e9)
+    coupled = ArmCancellerDesign.from_params(true, DT, 2)
+    g = np.array(coupled.path(2 * math.pi * 5.0)[0]).reshape(2, 2)
+    diagonal_gain = tuple((row[0], 1e-9, 1e-9, row[3]) for row in true.path_gain)
+    blind = ArmCancellerDesign.from_params(
+        ArmCancellerParams(start_time=0.0, initial_frequency_hz=5.0, frequency_time=1e9, path_gain=diagonal_gain),
+        DT, 2)
+    tremor = np.array([0.0017 * cmath.exp(0.4j), 0.017 * cmath.exp(-1.1j)])
+    left = np.abs(_phasor_plant(coupled, g, tremor, 1.0)[0]) / np.abs(tremor)
+    left_blind = np.abs(_phasor_plant(blind, g, tremor, 1.0)[0]) / np.abs(tremor)
+    assert np.all(left < 0.06) and 0.5 < left[0] / left[1] < 2.0, left
+    assert left_blind[0] > 3.0 * left[0], (left_blind, left)
+
+
+def test_posture_hold_pushes_back_towards_the_reference() -> None:
+    """A 3 deg sag of both joints: the posture torque is positive (flexing), grows with the integral
+    and saturates at posture_torque_max; no cancelling torque before start_time."""
+    p = ArmCancellerParams(start_time=100.0)
+    d = ArmCancellerDesign.from_params(p, DT, 2)
+    sag = math.radians(3.0)
+    y = (R[0] - sag, R[1] - sag)
+    st = initial_state(d, y)
+    torques = []
+    for k in range(20000):
+        st, out = arm_canceller_step(d, st, y=y, r=R, rdot=ZERO, t=k * DT)
+        torques.append(out.torque_posture)
+        assert out.torque_cancel == (0.0, 0.0)
+    torques = np.array(torques)
+    assert np.all(torques[100] > 0) and np.all(torques[5000] > torques[100])
+    # kp e + the saturated integral
+    np.testing.assert_allclose(torques[-1], [p.posture_kp[0] * sag + p.posture_torque_max[0]] * 2, rtol=1e-3)
