@@ -1,7 +1,11 @@
-# Whole-arm postural tremor suppression across 20 patients and tremor frequencies:
+# Whole-arm postural tremor suppression across patients and tremor frequencies:
 # `fes-bench study protocols/study_tremor_arm26.yaml --out runs/study_tremor_arm26`.
-# 20 runs (each also simulates its no-FES twin, for the reduction metric); about 2 minutes on
-# this 2-core machine.
+# 30 runs (each also simulates its no-FES twin, for the reduction metric); about 3 minutes on
+# this 2-core machine. About a third of these patients cannot hold the posture at all: with BIClong
+# Arm26's only shoulder flexor, no activation pattern holds 10 deg of elevation with the forearm
+# at 90 deg (their runs end as errors that say so; a linear program on the same equilibrium
+# forces agrees, checked on one). 30 samples leave 21 patients who can (docs/arm_canceller.md,
+# "Across patients").
 name: study_tremor_arm26
 description: >-
   tremor_postural_arm26 (both joints free) over patients perturbed as in study_tremor (every
@@ -20,7 +24,7 @@ perturb:
   tremor.oscillatory_drive.frequency_hz: {range: [4.0, 8.0]}
 sampling:
   method: latin_hypercube
-  runs: 20
+  runs: 30
   seed: 1
 summary:
   rank_by: tremor.r_shoulder_elev.reduction_percent

@@ -47,19 +47,19 @@ sensors:
   noise_std: 0.05
   units: deg
 # Default FES controller: the whole-arm canceller (docs/arm_canceller.md) with the path table
-# identified on tremor_postural_arm26 (10, 90 deg); the posture hold follows the moving reference
-# with more proportional action than for holding (the elbow's gains are the larger: the patient's
-# own drive lags the elbow target most). Every free joint is scored; the other controllers are
-# variants (fes-bench run --variant NAME).
+# identified on tremor_postural_arm26 (10, 90 deg) and a faster posture loop that follows the
+# moving reference: the patient's own drive lags the elbow target by ~0.7 s at 0.2 Hz (no FES:
+# 15.8 deg RMS). The elbow's gains are 4x below the 160 N m/rad at which the canceller diverged.
+# Every free joint is scored; the other controllers are variants (fes-bench run --variant NAME).
 controller:
   name: arm_canceller
   rate_hz: 1000.0
   params:
     frequency_weights: [0.0, 1.0]
-    posture_lowpass_hz: 2.0
-    posture_kp: [5.0, 10.0]
-    posture_ki: [2.0, 10.0]
-    posture_kd: [0.5, 0.5]
+    posture_lowpass_hz: 8.0
+    posture_kp: [5.0, 40.0]
+    posture_ki: [2.0, 40.0]
+    posture_kd: [0.5, 2.0]
 variants:
   none:
     controller: {name: none}

@@ -109,3 +109,67 @@ def test_whole_arm_scores_every_free_joint() -> None:
         assert tremor[joint]["reduction_percent"] is not None, joint
     assert tremor[ELBOW]["reduction_percent"] >= 60.0
     assert abs(tremor[ELBOW]["mean_angle_deg"] - 90.0) <= 2.0
+
+
+# ---------------------------------------------------------------------------------------------
+# Whole-arm suppression with the arm_canceller (issue 18; docs/arm_canceller.md, docs/tremor.md).
+# Full 10 s protocols: the posture bar is a mean over the 1-10 s window.
+# ---------------------------------------------------------------------------------------------
+
+SHOULDER = "r_shoulder_elev"
+ARM_JOINTS = (SHOULDER, ELBOW)
+
+
+@pytest.fixture(scope="module")
+def arm_postural() -> RunResult:
+    return run_protocol(load_protocol(ROOT / "protocols" / "tremor_postural_arm26.yaml"))
+
+
+@pytest.fixture(scope="module")
+def arm_kinetic() -> RunResult:
+    return run_protocol(load_protocol(ROOT / "protocols" / "tremor_kinetic_arm26.yaml"))
+
+
+def _power_12_30(result: RunResult, joint: str, twin: bool) -> float:
+    df = (result.companions["no_fes"] if twin else result).timeseries
+    t = df["time"].to_numpy()
+    window = t >= result.metrics["tremor"]["analysis_start_s"]
+    return band_power(np.degrees(df[f"q.{joint}"].to_numpy()[window]), 1.0 / (t[1] - t[0]), (12.0, 30.0))[0]
+
+
+def test_whole_arm_postural_bars(arm_postural: RunResult) -> None:
+    """Issue 18 bar 1: elbow >= 90 % and shoulder >= 50 % against the no-FES twin, neither joint's
+    12-30 Hz power above 2x the twin's, the shoulder's mean within 1 deg of its 10 deg posture,
+    every muscle's mean FES <= 0.3 (measured: shoulder 83.5 %, elbow 95.4 %, 12-30 Hz 1.6x / 0.8x
+    the twin's, 9.82 deg, 0.165)."""
+    tremor = arm_postural.metrics["tremor"]
+    assert tremor[ELBOW]["reduction_percent"] >= 90.0
+    assert tremor[SHOULDER]["reduction_percent"] >= 50.0
+    for joint in ARM_JOINTS:
+        assert _power_12_30(arm_postural, joint, False) <= 2.0 * _power_12_30(arm_postural, joint, True), joint
+    assert abs(tremor[SHOULDER]["mean_angle_deg"] - 10.0) <= 1.0
+    assert abs(tremor[ELBOW]["mean_angle_deg"] - 90.0) <= 2.0
+    for muscle, fes in tremor["fes"].items():
+        assert fes["mean_excitation"] <= 0.3, muscle
+
+
+def test_whole_arm_canceller_beats_the_elbow_predictor_at_the_shoulder(arm_postural: RunResult) -> None:
+    """The elbow predictor (the former default) makes the shoulder worse than no FES (-393 %); the
+    canceller calms it (docs/tremor.md)."""
+    predictor = run_protocol(load_protocol(ROOT / "protocols" / "tremor_postural_arm26.yaml", SHORT[:1], "predictor"))
+    assert predictor.metrics["tremor"][SHOULDER]["reduction_percent"] < 0.0
+    assert arm_postural.metrics["tremor"][SHOULDER]["reduction_percent"] > 50.0
+
+
+def test_whole_arm_kinetic_bars(arm_kinetic: RunResult) -> None:
+    """Issue 18 bar 2: both joints >= 70 % while both move, voluntary tracking RMS <= 3 deg per
+    joint (measured 84.4 % and 96.5 %, 1.60 and 2.09 deg; no FES tracks at 4.97 and 15.8 deg),
+    every muscle's mean FES <= 0.3 (0.153)."""
+    tremor = arm_kinetic.metrics["tremor"]
+    twin = arm_kinetic.companions["no_fes"].metrics["tremor"]
+    for joint in ARM_JOINTS:
+        assert tremor[joint]["reduction_percent"] >= 70.0, joint
+        assert tremor[joint]["voluntary_rms_error_deg"] <= 3.0, joint
+        assert tremor[joint]["voluntary_rms_error_deg"] < twin[joint]["voluntary_rms_error_deg"], joint
+    for muscle, fes in tremor["fes"].items():
+        assert fes["mean_excitation"] <= 0.3, muscle
