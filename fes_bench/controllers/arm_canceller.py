@@ -64,7 +64,7 @@ from fes_bench.controllers.base import (
 )
 from fes_bench.controllers.torque_distribution import (activation_force_gain, distribute_torque_kernel,
                                                       static_torque_matrix)
-from fes_bench.controllers.tremor_canceller import Biquad, biquad_step, butterworth2
+from fes_bench.controllers.tremor_canceller import Biquad, biquad_step, butterworth2, canceller_problems
 
 Vector = tuple[float, ...]
 Rows = tuple[Vector, ...]
@@ -158,27 +158,13 @@ class ArmCancellerParams:
     def problems(self, n_joints: int, sample_time: float) -> list[tuple[str, str]]:
         """``(key, message)`` for every value out of range, for ``n_joints`` controlled joints
         and the controller period ``sample_time`` (s)."""
-        out: list[tuple[str, str]] = []
+        out = canceller_problems(self, positive=("weight_time", "frequency_time", "adaptation_time", "amplitude_floor",
+                                                 "posture_lowpass_hz", "distribution_period"),
+                                 nonnegative=("start_time", "regularization"))
         nyquist = 0.5 / sample_time
-        for key in ("initial_frequency_hz", "frequency_min_hz", "frequency_max_hz", "highpass_hz", "lowpass_hz",
-                    "weight_time", "frequency_time", "adaptation_time", "amplitude_floor", "posture_lowpass_hz",
-                    "distribution_period"):
-            value = getattr(self, key)
-            if not (math.isfinite(value) and value > 0):
-                out.append((key, "must be a finite number > 0"))
-        for key in ("start_time", "regularization"):
-            value = getattr(self, key)
-            if not (math.isfinite(value) and value >= 0):
-                out.append((key, "must be a finite number >= 0"))
         for key in ("highpass_hz", "lowpass_hz", "posture_lowpass_hz", "frequency_max_hz"):
             if getattr(self, key) >= nyquist:
                 out.append((key, f"must be below the Nyquist frequency {nyquist:g} Hz of the controller rate"))
-        if self.frequency_min_hz >= self.frequency_max_hz:
-            out.append(("frequency_max_hz", "must be > frequency_min_hz"))
-        elif not self.frequency_min_hz <= self.initial_frequency_hz <= self.frequency_max_hz:
-            out.append(("initial_frequency_hz", "must be within [frequency_min_hz, frequency_max_hz]"))
-        if self.highpass_hz >= self.lowpass_hz:
-            out.append(("lowpass_hz", "must be > highpass_hz"))
         for key, positive in (("frequency_weights", False), ("torque_max", True), ("posture_kp", False), ("posture_ki", False),
                               ("posture_kd", False), ("posture_torque_max", True)):
             values = getattr(self, key)
@@ -189,11 +175,6 @@ class ArmCancellerParams:
         if len(self.frequency_weights) in (1, n_joints) and not any(v > 0 for v in self.frequency_weights):
             out.append(("frequency_weights", "at least one weight must be > 0"))
         n = len(self.path_frequency_hz)
-        if n < 1:
-            out.append(("path_frequency_hz", "needs at least one frequency"))
-        elif any(not math.isfinite(f) or f <= 0 for f in self.path_frequency_hz) or any(
-                b <= a for a, b in zip(self.path_frequency_hz, self.path_frequency_hz[1:])):
-            out.append(("path_frequency_hz", "must be finite, > 0 and strictly increasing"))
         for key in ("path_gain", "path_phase_deg"):
             rows = getattr(self, key)
             if len(rows) != n:

@@ -25,9 +25,9 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-import numba
 import numpy as np
 
+from muscles.jit import kernel
 from muscles.models import Thelen2003Muscle
 from muscles.thelen2003 import Thelen2003Properties, equilibrium, tendon_force
 
@@ -58,7 +58,7 @@ def static_torque_matrix(moment_arms: np.ndarray, force_gain: np.ndarray) -> np.
     return np.ascontiguousarray((np.asarray(moment_arms, dtype=float) * np.asarray(force_gain, dtype=float)[:, None]).T)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def distribute_torque_kernel(a, tau, lam, e, max_iterations):
     """Compiled core of ``distribute_torque``: ``lam`` (J,) warm start, updated in place; ``e``
     (M,) receives the excitations. Returns the residual ``|A e - tau|`` (N m).
@@ -134,7 +134,7 @@ def distribute_torque_kernel(a, tau, lam, e, max_iterations):
     return math.sqrt(out)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _evaluate(a, tau, lam, e, r):
     """``e = max(0, A^T lam)`` and ``r = A e - tau`` in place; returns the dual objective
     ``1/2 |e|^2 - tau . lam``."""

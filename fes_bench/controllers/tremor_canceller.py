@@ -65,6 +65,37 @@ PATH_GAIN: Vector = (0.6127, 0.2368, 0.1306, 0.0784, 0.0561, 0.0442, 0.0294, 0.0
 PATH_PHASE_DEG: Vector = (-217.4, -243.7, -262.2, -278.9, -298.6, -326.0, -383.7, -425.0)
 
 
+def canceller_problems(params: Any, *, positive: tuple[str, ...], nonnegative: tuple[str, ...]
+                       ) -> list[tuple[str, str]]:
+    """``(key, message)`` problems the cancellers' parameters share (this one and
+    ``arm_canceller``'s): the ``positive`` and ``nonnegative`` scalar keys finite and in range, the
+    frequency band (``frequency_min_hz`` < ``frequency_max_hz``, the start within it, all > 0),
+    the band-pass corners (``highpass_hz`` < ``lowpass_hz``, both > 0) and the secondary path's
+    frequencies (finite, > 0, strictly increasing)."""
+    out: list[tuple[str, str]] = []
+    band = ("initial_frequency_hz", "frequency_min_hz", "frequency_max_hz", "highpass_hz", "lowpass_hz")
+    for key in band + positive:
+        value = getattr(params, key)
+        if not (math.isfinite(value) and value > 0):
+            out.append((key, "must be a finite number > 0"))
+    for key in nonnegative:
+        value = getattr(params, key)
+        if not (math.isfinite(value) and value >= 0):
+            out.append((key, "must be a finite number >= 0"))
+    if params.frequency_min_hz >= params.frequency_max_hz:
+        out.append(("frequency_max_hz", "must be > frequency_min_hz"))
+    elif not params.frequency_min_hz <= params.initial_frequency_hz <= params.frequency_max_hz:
+        out.append(("initial_frequency_hz", "must be within [frequency_min_hz, frequency_max_hz]"))
+    if params.highpass_hz >= params.lowpass_hz:
+        out.append(("lowpass_hz", "must be > highpass_hz"))
+    f = params.path_frequency_hz
+    if len(f) < 1:
+        out.append(("path_frequency_hz", "needs at least one frequency"))
+    elif any(not math.isfinite(v) or v <= 0 for v in f) or any(b <= a for a, b in zip(f, f[1:])):
+        out.append(("path_frequency_hz", "must be finite, > 0 and strictly increasing"))
+    return out
+
+
 @dataclass(frozen=True)
 class TremorCancellerParams:
     """Parameters of the ``tremor_canceller`` (``docs/tremor_canceller.md``, "Parameters").
@@ -112,32 +143,13 @@ class TremorCancellerParams:
     path_phase_deg: Vector = PATH_PHASE_DEG
 
     def validate(self) -> list[tuple[str, str]]:
-        out: list[tuple[str, str]] = []
-        for key in ("initial_frequency_hz", "frequency_min_hz", "frequency_max_hz", "highpass_hz", "lowpass_hz",
-                    "weight_time", "frequency_time", "adaptation_time", "amplitude_floor"):
-            value = getattr(self, key)
-            if not (math.isfinite(value) and value > 0):
-                out.append((key, "must be a finite number > 0"))
-        for key in ("leak_time", "start_time"):
-            value = getattr(self, key)
-            if not (math.isfinite(value) and value >= 0):
-                out.append((key, "must be a finite number >= 0"))
+        out = canceller_problems(self, positive=("weight_time", "frequency_time", "adaptation_time", "amplitude_floor"),
+                                 nonnegative=("leak_time", "start_time"))
         if not 0 < self.u_max <= 1:
             out.append(("u_max", "must be in (0, 1]"))
         if not -1 < self.balance < 1:
             out.append(("balance", "must be in (-1, 1)"))
-        if self.frequency_min_hz >= self.frequency_max_hz:
-            out.append(("frequency_max_hz", "must be > frequency_min_hz"))
-        elif not self.frequency_min_hz <= self.initial_frequency_hz <= self.frequency_max_hz:
-            out.append(("initial_frequency_hz", "must be within [frequency_min_hz, frequency_max_hz]"))
-        if self.highpass_hz >= self.lowpass_hz:
-            out.append(("lowpass_hz", "must be > highpass_hz"))
         n = len(self.path_frequency_hz)
-        if n < 1:
-            out.append(("path_frequency_hz", "needs at least one frequency"))
-        elif any(not math.isfinite(f) for f in self.path_frequency_hz) or any(
-                b <= a for a, b in zip(self.path_frequency_hz, self.path_frequency_hz[1:])):
-            out.append(("path_frequency_hz", "must be finite and strictly increasing"))
         for key in ("path_gain", "path_phase_deg"):
             if len(getattr(self, key)) != n:
                 out.append((key, f"must have one entry per path_frequency_hz ({n})"))

@@ -323,3 +323,26 @@ def test_the_stimulator_has_its_own_panels() -> None:
 
     walk(blueprint.root_container)
     assert {"stimulator", "pulse width (us)", "pulses", "force capacity left", "stimulated activation"} <= set(names), names
+
+
+def test_whole_arm_recording_shows_both_joints_band_power_and_the_twins(tmp_path):
+    """Issue 18: on the whole-arm protocol the band-power panel carries both free joints, for the
+    run and for its no-FES twin, and each series is the trailing band power of that run's angle
+    (``TrailingBandPower`` of the recorded columns)."""
+    proto = load_protocol(ROOT / "protocols" / "tremor_postural_arm26.yaml", ["simulation.duration=1.5"])
+    result = run_protocol(proto)
+    record_result(result, tmp_path / "arm.rrd")
+    data = read_rrd(tmp_path / "arm.rrd")
+    joints = ("r_shoulder_elev", "r_elbow_flex")
+    for name, run in (("run", result), ("no_fes", result.companions["no_fes"])):
+        entity = data[f"/signals/tremor_band_power/{name}"]
+        values = scalars(entity)
+        assert values.shape == (len(run.timeseries), 2), name
+        ts = run.timeseries
+        fs = 1.0 / float(ts["time"].iloc[1] - ts["time"].iloc[0])
+        expected = TrailingBandPower(fs, 2, proto.metrics.tremor_band_hz).push(
+            np.degrees(np.column_stack([ts[f"q.{j}"].to_numpy() for j in joints])))
+        np.testing.assert_allclose(values, expected, rtol=1e-6, atol=1e-12)
+    # FES differs from no FES at the shoulder: the two runs' shoulder series are not the same
+    assert not np.allclose(scalars(data["/signals/tremor_band_power/run"])[:, 0],
+                           scalars(data["/signals/tremor_band_power/no_fes"])[:, 0])
