@@ -35,27 +35,37 @@ Per sample ``k`` (``dt`` s; angles in rad, torques in N m), with ``y`` the measu
    ``dE/dt = -E / adaptation_time``, one rate for both joints however coupled they are.
 6. ``phi += omega dt``; ``tau = tau_p + Re(C e^{j phi})`` (one sample ahead, held over the
    period); excitations ``e = min(1, distribute(A(y_p), tau))``, ``A`` the static torque matrix at
-   the posture, recomputed every ``distribution_period``.
+   the posture (interpolated in its table), updated every ``distribution_period``.
 
 Pure blocks: ``ArmCancellerDesign.from_params`` (filters, the tabulated path), ``arm_canceller_step``
-(one sample; the state is a small NamedTuple of floats and complex numbers) and
-``torque_distribution.distribute_torque``.
+(one sample: ``arm_core_kernel`` on a copy of the state vector, read through the NamedTuple
+``ArmCancellerState``) and ``torque_distribution.distribute_torque``.
+
+Compiled path (issue 17): one controller period is ``arm_canceller_kernel`` (numba) over a flat
+state vector, which ``ArmCanceller.compute`` calls and the runner's compiled loop
+(``fes_bench.run.compiled_loops``) runs, so both paths agree bit for bit. In it, the sample's
+time is ``t0 + k dt`` (``t0`` the first sample's), the reference's rate ``rdot`` is the backward
+difference of ``r`` (0 at the first sample: the compiled loop passes ``r`` only), and ``A(y_p)``
+is interpolated (multilinear) in a table of the MuJoCo moment arms' torque matrix computed at
+construction on a ``ArmCanceller.TORQUE_GRID_DEG`` grid over the controlled joints' anatomical
+ranges.
 """
 
 from __future__ import annotations
 
-import cmath
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from arm_models.arm26 import MomentArms
+from arm_models.arm26 import MomentArms, coordinate_ranges
+from muscles.jit import kernel
 from muscles.thelen2003 import Thelen2003Properties
 
 from fes_bench.controllers.base import (
     OBSERVES_JOINT_ANGLE,
+    CompiledStep,
     Controller,
     ControllerContext,
     Observation,
@@ -228,6 +238,8 @@ class ArmCancellerDesign:
     table_step: float
     table_s: tuple[tuple[complex, ...], ...]
     table_inverse: tuple[tuple[complex, ...], ...]
+    blob: np.ndarray = field(repr=False, compare=False)  # arm_core_kernel's constant floats (read-only)
+    ints: np.ndarray = field(repr=False, compare=False)  # its constant integers: J, K (read-only)
 
     @classmethod
     def from_params(cls, params: ArmCancellerParams, sample_time: float, n_joints: int) -> "ArmCancellerDesign":
@@ -255,10 +267,22 @@ class ArmCancellerDesign:
             m_rows.append(tuple(complex(v) for v in inv.ravel()))
         kp, ki = _per_joint(params.posture_kp, n_joints), _per_joint(params.posture_ki, n_joints)
         integral_max = tuple((m / k if k > 0 else 0.0) for m, k in zip(_per_joint(params.posture_torque_max, n_joints), ki))
-        return cls(params, dt, n_joints, hp, lp, butterworth2(params.posture_lowpass_hz, dt, "lowpass"),
-                   _per_joint(params.frequency_weights, n_joints), kp, ki,
-                   _per_joint(params.posture_kd, n_joints), integral_max, _per_joint(params.torque_max, n_joints),
-                   2.0 * math.pi * float(grid[0]), 2.0 * math.pi * step_hz, tuple(s_rows), tuple(m_rows))
+        fw, kd, torque_max = (_per_joint(params.frequency_weights, n_joints), _per_joint(params.posture_kd, n_joints),
+                              _per_joint(params.torque_max, n_joints))
+        omega0, table_step = 2.0 * math.pi * float(grid[0]), 2.0 * math.pi * step_hz
+        pf = butterworth2(params.posture_lowpass_hz, dt, "lowpass")
+        scalars = [dt, params.start_time, 2.0 / (params.weight_time * params.frequency_time), 2.0 * dt / params.weight_time,
+                   params.amplitude_floor ** 2, 2.0 * dt / params.adaptation_time, 2.0 * math.pi * params.frequency_min_hz,
+                   2.0 * math.pi * params.frequency_max_hz, omega0, table_step]
+        for section in (hp, lp, pf):
+            scalars += [*section.b, *section.a]
+        tables = [np.array([[v.real, v.imag] for row in rows for v in row]).ravel() for rows in (s_rows, m_rows)]
+        blob = np.concatenate([np.array(scalars, dtype=float), fw, kp, ki, kd, integral_max, torque_max, *tables])
+        ints = np.array([n_joints, len(s_rows)], dtype=np.int64)
+        blob.setflags(write=False)
+        ints.setflags(write=False)
+        return cls(params, dt, n_joints, hp, lp, pf, fw, kp, ki, kd, integral_max, torque_max,
+                   omega0, table_step, tuple(s_rows), tuple(m_rows), blob, ints)
 
     def path(self, omega: float) -> tuple[tuple[complex, ...], tuple[complex, ...]]:
         """``(S, M)`` row-major at the grid point nearest ``omega`` (rad/s)."""
@@ -267,19 +291,261 @@ class ArmCancellerDesign:
         return self.table_s[k], self.table_inverse[k]
 
 
-class ArmCancellerState(NamedTuple):
-    """The canceller's state; per-joint entries are tuples in joint order."""
+# --------------------------------------------------------------------------------------------
+# The compiled step (numba). The state is one float vector ``z``; complex numbers are (re, im)
+# pairs. The core part (``n`` joints; ``_core_size``): high-pass, low-pass and posture filters'
+# states (2 n each), posture y_p (n), integral (n), phase, omega, W (2 n), C (2 n), t, then the
+# recorded outputs: frequency (Hz), distribution residual, torque, torque_posture, torque_cancel,
+# residual s, |C| (n each) -- the controller's internals in ``internal_names`` order.
+# --------------------------------------------------------------------------------------------
 
-    highpass: tuple[tuple[float, float], ...]
-    lowpass: tuple[tuple[float, float], ...]
-    posture_filter: tuple[tuple[float, float], ...]
-    posture: tuple[float, ...]  # y_p, low-passed angle (rad)
-    integral: tuple[float, ...]  # int (r - y_p) dt (rad s)
-    phase: float  # phi (rad, in [0, 2 pi))
-    omega: float  # frequency estimate (rad/s)
-    w: tuple[complex, ...]  # WFLC phasors of the reconstructed tremor (rad)
-    c: tuple[complex, ...]  # cancelling torque phasors (N m)
-    t: float  # time of the last sample (s)
+#: ``design.blob``'s scalars: dt, start_time, k_w, mu_w, a_min^2, mu_c, omega_min, omega_max,
+#: the table's omega0 and step, then the three biquads (b0, b1, b2, a1, a2 each); per joint
+#: frequency weights, kp, ki, kd, integral bound, torque_max (n each); then ``S`` and ``M``
+#: (K n n (re, im) each, row-major).
+_B_DT, _B_START, _B_KW, _B_MUW, _B_AMIN2, _B_MUC, _B_WMIN, _B_WMAX, _B_OMEGA0, _B_TSTEP = range(10)
+_B_HP, _B_LP, _B_PF = 10, 15, 20
+_B_JOINTS = 25
+
+
+def _core_size(n: int) -> int:
+    return 17 * n + 5
+
+
+def _z_frequency(n: int) -> int:
+    """Index of the recorded outputs (frequency_hz, then the other internals) in the state."""
+    return 12 * n + 3
+
+
+@kernel
+def _biquad_z(z, k, blob, b, x):
+    """One sample of the biquad ``blob[b:b + 5]`` on the state ``z[k:k + 2]`` (transposed DF-II)."""
+    b0, b1, b2, a1, a2 = blob[b], blob[b + 1], blob[b + 2], blob[b + 3], blob[b + 4]
+    s1, s2 = z[k], z[k + 1]
+    out = b0 * x + s1
+    z[k] = b1 * x - a1 * out + s2
+    z[k + 1] = b2 * x - a2 * out
+    return out
+
+
+@kernel
+def arm_core_kernel(z, y, r, rdot, t, ints, blob):
+    """Steps 1-6 of the module docstring for the sample at ``t`` (s), in place on the core state
+    ``z``: measured angles ``y``, reference ``r`` (rad) and its rate ``rdot`` (rad/s). The joint
+    torques go to ``z``'s torque (posture + cancelling, N m), torque_posture, torque_cancel."""
+    n, kt = ints[0], ints[1]
+    dt = blob[_B_DT]
+    o_hp, o_lp, o_pf, o_post, o_int = 0, 2 * n, 4 * n, 6 * n, 7 * n
+    o_phase, o_omega, o_w, o_c, o_t = 8 * n, 8 * n + 1, 8 * n + 2, 10 * n + 2, 12 * n + 2
+    o_freq = 12 * n + 3
+    o_tau, o_taup, o_tauc, o_res, o_camp = o_freq + 2, o_freq + 2 + n, o_freq + 2 + 2 * n, o_freq + 2 + 3 * n, o_freq + 2 + 4 * n
+    b_fw, b_kp, b_ki, b_kd, b_zmax, b_tmax = (_B_JOINTS, _B_JOINTS + n, _B_JOINTS + 2 * n, _B_JOINTS + 3 * n,
+                                              _B_JOINTS + 4 * n, _B_JOINTS + 5 * n)
+    b_s = _B_JOINTS + 6 * n
+    b_m = b_s + kt * n * n * 2
+    # 1. band-pass (the residual s) and the posture's low-pass
+    for i in range(n):
+        v = _biquad_z(z, o_hp + 2 * i, blob, _B_HP, y[i])
+        z[o_res + i] = _biquad_z(z, o_lp + 2 * i, blob, _B_LP, v)
+    active = t >= blob[_B_START]
+    # 2. posture hold
+    for i in range(n):
+        yp = _biquad_z(z, o_pf + 2 * i, blob, _B_PF, y[i])
+        e = r[i] - yp
+        dyp = (yp - z[o_post + i]) / dt
+        zmax = blob[b_zmax + i]
+        zi = min(max(z[o_int + i] + e * dt, -zmax), zmax)
+        z[o_int + i] = zi
+        z[o_post + i] = yp
+        z[o_taup + i] = blob[b_kp + i] * e + blob[b_ki + i] * zi + blob[b_kd + i] * (rdot[i] - dyp)
+    # 3. path at the current frequency (the grid point nearest omega)
+    phi, omega = z[o_phase], z[o_omega]
+    rot_re, rot_im = math.cos(phi), math.sin(phi)
+    k = int(round((omega - blob[_B_OMEGA0]) / blob[_B_TSTEP]))
+    k = min(max(k, 0), kt - 1)
+    s_row, m_row = b_s + k * n * n * 2, b_m + k * n * n * 2
+    # 4. WFLC on the reconstructed tremor
+    num, den = 0.0, blob[_B_AMIN2]
+    eps = np.empty(n)
+    for i in range(n):
+        sc_re, sc_im = 0.0, 0.0
+        for j in range(n):
+            g_re, g_im = blob[s_row + 2 * (i * n + j)], blob[s_row + 2 * (i * n + j) + 1]
+            c_re, c_im = z[o_c + 2 * j], z[o_c + 2 * j + 1]
+            sc_re += g_re * c_re - g_im * c_im
+            sc_im += g_re * c_im + g_im * c_re
+        d = z[o_res + i] - (sc_re * rot_re - sc_im * rot_im)
+        w_re, w_im = z[o_w + 2 * i], z[o_w + 2 * i + 1]
+        wr_re, wr_im = w_re * rot_re - w_im * rot_im, w_re * rot_im + w_im * rot_re
+        ei = d - wr_re
+        eps[i] = ei
+        fw = blob[b_fw + i]
+        num += fw * ei * (-wr_im)
+        den += fw * (w_re * w_re + w_im * w_im)
+    if active:
+        omega += dt * blob[_B_KW] * num / den
+    omega = min(max(omega, blob[_B_WMIN]), blob[_B_WMAX])
+    mu_w = blob[_B_MUW]
+    for i in range(n):  # w += mu_w eps conj(rot)
+        z[o_w + 2 * i] += mu_w * eps[i] * rot_re
+        z[o_w + 2 * i + 1] -= mu_w * eps[i] * rot_im
+    # 5. MIMO filtered-x LMS through the inverse path
+    if active:
+        mu_c = blob[_B_MUC]
+        for j in range(n):
+            ms_re, ms_im = 0.0, 0.0
+            for i in range(n):
+                ms_re += blob[m_row + 2 * (j * n + i)] * z[o_res + i]
+                ms_im += blob[m_row + 2 * (j * n + i) + 1] * z[o_res + i]
+            # c -= mu_c (M s) conj(rot)
+            c_re = z[o_c + 2 * j] - mu_c * (ms_re * rot_re + ms_im * rot_im)
+            c_im = z[o_c + 2 * j + 1] - mu_c * (ms_im * rot_re - ms_re * rot_im)
+            a = math.hypot(c_re, c_im)
+            tmax = blob[b_tmax + j]
+            if a > tmax:
+                c_re *= tmax / a
+                c_im *= tmax / a
+            z[o_c + 2 * j] = c_re
+            z[o_c + 2 * j + 1] = c_im
+    # 6. command one sample ahead
+    phi = (phi + omega * dt) % (2.0 * math.pi)
+    rot_re, rot_im = math.cos(phi), math.sin(phi)
+    z[o_phase] = phi
+    z[o_omega] = omega
+    z[o_t] = t
+    z[o_freq] = omega / (2.0 * math.pi)
+    for j in range(n):
+        c_re, c_im = z[o_c + 2 * j], z[o_c + 2 * j + 1]
+        tc = (c_re * rot_re - c_im * rot_im) if active else 0.0
+        z[o_tauc + j] = tc
+        z[o_tau + j] = z[o_taup + j] + tc
+        z[o_camp + j] = math.hypot(c_re, c_im)
+
+
+@kernel
+def torque_matrix_kernel(q, ints, blob, a):
+    """The tabulated static torque matrix at the posture ``q`` (n,) rad into ``a`` (n, m):
+    multilinear in the grid (``ArmCanceller.__init__``), held beyond its ends."""
+    n, m = ints[0], ints[2]
+    b_lo = ints[5]
+    b_step, b_val = b_lo + n, b_lo + 2 * n
+    base = np.empty(n, dtype=np.int64)
+    frac = np.empty(n)
+    for j in range(n):
+        g = ints[6 + j]
+        u = (q[j] - blob[b_lo + j]) / blob[b_step + j]
+        i = int(math.floor(u)) if u == u else 0
+        i = min(max(i, 0), g - 2)
+        f = min(max(u - i, 0.0), 1.0)
+        base[j] = i
+        frac[j] = f
+    a[:, :] = 0.0
+    for corner in range(1 << n):
+        w = 1.0
+        index = 0
+        for j in range(n):
+            up = (corner >> j) & 1
+            w *= frac[j] if up else 1.0 - frac[j]
+            index = index * ints[6 + j] + base[j] + up
+        off = b_val + index * n * m
+        for jj in range(n):
+            for mm in range(m):
+                a[jj, mm] += w * blob[off + jj * m + mm]
+
+
+@kernel
+def arm_canceller_kernel(z, y, applied, r, integrate, ints, blob, metrics):
+    """One controller period (``CompiledStep``'s signature; ``applied``, ``integrate`` and
+    ``metrics`` unused): the sample's time ``t0 + k dt`` and the reference's rate (backward
+    difference, 0 at the first sample) from the state, the tabulated torque matrix at the posture
+    every ``distribution_period``, ``arm_core_kernel``, the extra torque, the distribution; the
+    excitations ``min(1, e)`` at the state's command slots."""
+    n, m, every, max_it = ints[0], ints[2], ints[3], ints[4]
+    dt = blob[_B_DT]
+    core = 17 * n + 5
+    o_k, o_t0, o_rprev = core, core + 1, core + 2
+    o_extra, o_lam, o_a = o_rprev + n, o_rprev + 2 * n, o_rprev + 3 * n
+    o_e = o_a + n * m
+    o_cmd = o_e + m
+    o_tau = 12 * n + 5
+    k = int(z[o_k])
+    t = z[o_t0] + k * dt
+    a = z[o_a:o_a + n * m].reshape((n, m))
+    if k > 0 and k % every == 0:
+        torque_matrix_kernel(z[6 * n:7 * n], ints, blob, a)
+    rdot = np.empty(n)
+    for i in range(n):
+        rdot[i] = (r[i] - z[o_rprev + i]) / dt if k > 0 else 0.0
+        z[o_rprev + i] = r[i]
+    z[o_k] = k + 1
+    arm_core_kernel(z, y, r, rdot, t, ints, blob)
+    for i in range(n):
+        z[o_tau + i] += z[o_extra + i]
+    e = z[o_e:o_e + m]
+    z[12 * n + 4] = distribute_torque_kernel(a, z[o_tau:o_tau + n], z[o_lam:o_lam + n], e, max_it)
+    for i in range(m):
+        z[o_cmd + i] = min(e[i], 1.0)
+
+
+class ArmCancellerState(NamedTuple):
+    """The canceller's state: the core state vector ``z`` (``arm_core_kernel``) of ``n`` joints,
+    read through the properties below (per-joint entries are tuples in joint order)."""
+
+    z: np.ndarray
+    n: int
+
+    def _pairs(self, o: int) -> tuple[tuple[float, float], ...]:
+        return tuple((float(self.z[o + 2 * i]), float(self.z[o + 2 * i + 1])) for i in range(self.n))
+
+    def _complex(self, o: int) -> tuple[complex, ...]:
+        return tuple(complex(self.z[o + 2 * i], self.z[o + 2 * i + 1]) for i in range(self.n))
+
+    @property
+    def highpass(self) -> tuple[tuple[float, float], ...]:
+        return self._pairs(0)
+
+    @property
+    def lowpass(self) -> tuple[tuple[float, float], ...]:
+        return self._pairs(2 * self.n)
+
+    @property
+    def posture_filter(self) -> tuple[tuple[float, float], ...]:
+        return self._pairs(4 * self.n)
+
+    @property
+    def posture(self) -> tuple[float, ...]:
+        """y_p, the low-passed angles (rad)."""
+        return tuple(float(v) for v in self.z[6 * self.n:7 * self.n])
+
+    @property
+    def integral(self) -> tuple[float, ...]:
+        """int (r - y_p) dt (rad s)."""
+        return tuple(float(v) for v in self.z[7 * self.n:8 * self.n])
+
+    @property
+    def phase(self) -> float:
+        """phi (rad, in [0, 2 pi))."""
+        return float(self.z[8 * self.n])
+
+    @property
+    def omega(self) -> float:
+        """The frequency estimate (rad/s)."""
+        return float(self.z[8 * self.n + 1])
+
+    @property
+    def w(self) -> tuple[complex, ...]:
+        """The WFLC phasors of the reconstructed tremor (rad)."""
+        return self._complex(8 * self.n + 2)
+
+    @property
+    def c(self) -> tuple[complex, ...]:
+        """The cancelling torque phasors (N m)."""
+        return self._complex(10 * self.n + 2)
+
+    @property
+    def t(self) -> float:
+        """Time of the last sample (s)."""
+        return float(self.z[12 * self.n + 2])
 
 
 class ArmCancellerOutput(NamedTuple):
@@ -301,16 +567,30 @@ def _biquad_rest(section: Biquad, y0: float) -> tuple[float, float]:
     return (out - b0 * y0, b2 * y0 - a2 * out)
 
 
+def _initial_core(design: ArmCancellerDesign, y0: Sequence[float], t0: float, z: np.ndarray) -> None:
+    """Filters at rest on ``y0``, phase 0, the initial frequency, no phasors, into ``z[:core]``."""
+    n = design.n_joints
+    z[:_core_size(n)] = 0.0
+    for i, v in enumerate(float(v) for v in y0):
+        z[2 * i:2 * i + 2] = _biquad_rest(design.highpass, v)
+        z[4 * n + 2 * i:4 * n + 2 * i + 2] = _biquad_rest(design.posture_lowpass, v)
+        z[6 * n + i] = v
+    z[8 * n + 1] = 2.0 * math.pi * design.params.initial_frequency_hz
+    z[12 * n + 2] = float(t0)
+
+
 def initial_state(design: ArmCancellerDesign, y0: Sequence[float], t0: float = 0.0) -> ArmCancellerState:
     """Filters at rest on the angles ``y0`` (rad), phase 0, the initial frequency, no phasors."""
     n = design.n_joints
-    y0 = tuple(float(v) for v in y0)
-    zero = tuple(0.0 for _ in range(n))
-    return ArmCancellerState(
-        tuple(_biquad_rest(design.highpass, v) for v in y0), tuple((0.0, 0.0) for _ in range(n)),
-        tuple(_biquad_rest(design.posture_lowpass, v) for v in y0), y0, zero, 0.0,
-        2.0 * math.pi * design.params.initial_frequency_hz, tuple(0j for _ in range(n)), tuple(0j for _ in range(n)),
-        float(t0))
+    z = np.zeros(_core_size(n))
+    _initial_core(design, y0, t0, z)
+    return ArmCancellerState(z, n)
+
+
+def _output(z: np.ndarray, n: int) -> ArmCancellerOutput:
+    o = _z_frequency(n) + 2
+    part = [tuple(float(v) for v in z[o + s * n:o + (s + 1) * n]) for s in range(4)]
+    return ArmCancellerOutput(part[0], part[1], part[2], part[3], float(z[_z_frequency(n)]))
 
 
 def arm_canceller_step(design: ArmCancellerDesign, state: ArmCancellerState, *, y: Sequence[float],
@@ -318,75 +598,24 @@ def arm_canceller_step(design: ArmCancellerDesign, state: ArmCancellerState, *, 
                        ) -> tuple[ArmCancellerState, ArmCancellerOutput]:
     """Advance the canceller to the sample at ``t`` (s): measured angles ``y`` (J,) rad, reference
     ``r`` (J,) rad and its rate ``rdot`` (J,) rad/s. Returns the new state and the joint torques (N m) for the period that starts
-    at ``t`` (steps 1-6 of the module docstring). Pure: ``state`` is not modified."""
-    p, dt, n = design.params, design.sample_time, design.n_joints
-    hp_states, lp_states, pf_states, s, posture = [], [], [], [], []
-    for i in range(n):
-        v, hs = biquad_step(design.highpass, state.highpass[i], y[i])
-        si, ls = biquad_step(design.lowpass, state.lowpass[i], v)
-        yp, ps = biquad_step(design.posture_lowpass, state.posture_filter[i], y[i])
-        hp_states.append(hs)
-        lp_states.append(ls)
-        pf_states.append(ps)
-        s.append(si)
-        posture.append(yp)
-    active = t >= p.start_time
-    # 2. posture hold
-    tau_p, integral = [], []
-    for i in range(n):
-        e = r[i] - posture[i]
-        dyp = (posture[i] - state.posture[i]) / dt
-        zmax = design.integral_max[i]
-        z = min(max(state.integral[i] + e * dt, -zmax), zmax)
-        integral.append(z)
-        tau_p.append(design.kp[i] * e + design.ki[i] * z + design.kd[i] * (rdot[i] - dyp))
-    # 3. path at the current frequency
-    phi, omega = state.phase, state.omega
-    rot = cmath.exp(1j * phi)
-    sm, mm = design.path(omega)
-    c = list(state.c)
-    # 4. WFLC on the reconstructed tremor
-    w = list(state.w)
-    k_w = 2.0 / (p.weight_time * p.frequency_time)
-    mu_w = 2.0 * dt / p.weight_time
-    num, den = 0.0, p.amplitude_floor ** 2
-    eps = []
-    for i in range(n):
-        sc = sum(sm[i * n + j] * c[j] for j in range(n))
-        d = s[i] - (sc * rot).real
-        wr = w[i] * rot
-        ei = d - wr.real
-        eps.append(ei)
-        fw = design.frequency_weights[i]
-        num += fw * ei * (-wr.imag)
-        den += fw * abs(w[i]) ** 2
-    if active:
-        omega += dt * k_w * num / den
-    omega = min(max(omega, 2.0 * math.pi * p.frequency_min_hz), 2.0 * math.pi * p.frequency_max_hz)
-    conj_rot = rot.conjugate()
-    w = [w[i] + mu_w * eps[i] * conj_rot for i in range(n)]
-    # 5. MIMO filtered-x LMS through the inverse path
-    if active:
-        mu_c = 2.0 * dt / p.adaptation_time
-        for j in range(n):
-            c[j] -= mu_c * sum(mm[j * n + i] * s[i] for i in range(n)) * conj_rot
-            a = abs(c[j])
-            if a > design.torque_max[j]:
-                c[j] *= design.torque_max[j] / a
-    # 6. command one sample ahead
-    phi = (phi + omega * dt) % (2.0 * math.pi)
-    rot = cmath.exp(1j * phi)
-    tau_c = [(c[j] * rot).real if active else 0.0 for j in range(n)]
-    torque = tuple(a + b for a, b in zip(tau_p, tau_c))
-    new = ArmCancellerState(tuple(hp_states), tuple(lp_states), tuple(pf_states), tuple(posture), tuple(integral),
-                            phi, omega, tuple(w), tuple(c), float(t))
-    return new, ArmCancellerOutput(torque, tuple(tau_p), tuple(tau_c), tuple(s), omega / (2.0 * math.pi))
+    at ``t`` (steps 1-6 of the module docstring; ``arm_core_kernel``). Pure: ``state`` is not modified."""
+    n = design.n_joints
+    z = state.z.copy()
+    arm_core_kernel(z, np.asarray(y, dtype=np.float64), np.asarray(r, dtype=np.float64),
+                    np.asarray(rdot, dtype=np.float64), float(t), design.ints, design.blob)
+    return ArmCancellerState(z, n), _output(z, n)
 
 
 @register_controller
 class ArmCanceller(Controller):
     """Joint-space posture hold + MIMO feed-forward tremor canceller, distributed to the muscles
-    through the nominal model's moment arms (one excitation per muscle)."""
+    through the nominal model's moment arms (one excitation per muscle).
+
+    One period is ``arm_canceller_kernel`` (numba) over a state vector, called by ``compute`` and,
+    through ``compiled_step``, by the runner's compiled loop: both paths run the same compiled
+    operations, so their results are identical bit for bit. The static torque matrix is
+    tabulated at construction on a ``TORQUE_GRID_DEG`` grid over the controlled joints'
+    anatomical ranges and interpolated at the posture (``torque_matrix_kernel``)."""
 
     name: ClassVar[str] = "arm_canceller"
     description: ClassVar[str] = (
@@ -396,6 +625,8 @@ class ArmCanceller(Controller):
     observes: ClassVar[str] = OBSERVES_JOINT_ANGLE
     command_kinds: ClassVar[tuple[str, ...]] = ("muscle",)
     Params = ArmCancellerParams
+    #: Spacing of the torque matrix's posture grid (deg).
+    TORQUE_GRID_DEG: ClassVar[float] = 2.0
 
     @classmethod
     def validate_params(cls, params: Mapping[str, Any], sample_time: float, joints: tuple[str, ...]) -> list[str]:
@@ -413,83 +644,120 @@ class ArmCanceller(Controller):
         if spec is None or not hasattr(spec, "muscle_properties"):
             raise ValueError(f"{self.name}: needs the nominal Arm26 (context.nominal)")
         self._joint_index = [ARM_JOINTS.index(j) for j in context.joints]
-        self.design = ArmCancellerDesign.from_params(params, context.sample_time, len(context.joints))
+        self.design = d = ArmCancellerDesign.from_params(params, context.sample_time, len(context.joints))
         self._props = [Thelen2003Properties(name=m, **dict(spec.muscle_properties[m])) for m in context.muscles]
         self._moment_arms = MomentArms(spec)
         self._q_full = np.array([context.locked_joints.get(j, 0.0) for j in ARM_JOINTS], dtype=float)
         self._every = max(1, int(round(params.distribution_period / context.sample_time)))
-        self._state: ArmCancellerState | None = None
-        self._out: ArmCancellerOutput | None = None
-        self._a = np.zeros((len(context.joints), len(context.muscles)))
-        self._lam = np.zeros(len(context.joints))
-        self._tau = np.zeros(len(context.joints))
-        self._e = np.zeros(len(context.muscles))
-        self._residual = 0.0
-        self._k = 0
+        n, m = len(context.joints), len(context.muscles)
+        # the torque matrix on the posture grid
+        ranges = coordinate_ranges()
+        step = math.radians(self.TORQUE_GRID_DEG)
+        axes = []
+        for j in context.joints:
+            lo, hi = ranges[j]
+            axes.append(lo + step * np.arange(max(2, int(math.ceil((hi - lo) / step - 1e-9)) + 1)))
+        values = np.empty(tuple(len(a) for a in axes) + (n, m))
+        for index in np.ndindex(*values.shape[:n]):
+            values[index] = self.torque_matrix([axes[j][i] for j, i in enumerate(index)])
+        self._blob = np.concatenate([d.blob, [a[0] for a in axes], [step] * n, values.ravel()])
+        self._ints = np.array([n, d.ints[1], m, self._every, 20, d.blob.size, *(len(a) for a in axes)], dtype=np.int64)
+        self._blob.setflags(write=False)
+        self._ints.setflags(write=False)
+        self._acc = np.zeros(0)
+        core = _core_size(n)
+        self._o_k, self._o_t0, self._o_rprev = core, core + 1, core + 2
+        self._o_extra, self._o_lam, self._o_a = core + 2 + n, core + 2 + 2 * n, core + 2 + 3 * n
+        self._o_cmd = self._o_a + n * m + m
+        self._z = np.zeros(self._o_cmd + m)
+        self._n = n
+        self._started = False
         keys = ["frequency_hz", "distribution_residual"]
-        for field in ("torque", "torque_posture", "torque_cancel", "residual", "cancel_amplitude"):
-            keys += [f"{field}.{j}" for j in context.joints]
+        for kind in ("torque", "torque_posture", "torque_cancel", "residual", "cancel_amplitude"):
+            keys += [f"{kind}.{j}" for j in context.joints]
         self._keys = tuple(keys)
+        self._internal_index = np.arange(_z_frequency(n), _z_frequency(n) + len(keys), dtype=np.int64)
+        self._command_index = np.arange(self._o_cmd, self._o_cmd + m, dtype=np.int64)
+        # load the compiled kernels now, not in the run's first period (on a scratch state)
+        scratch = self._z.copy()
+        _initial_core(d, self._moment_q(), 0.0, scratch)
+        torque_matrix_kernel(scratch[6 * n:7 * n], self._ints, self._blob,
+                             scratch[self._o_a:self._o_a + n * m].reshape(n, m))
+        arm_canceller_kernel(scratch, scratch[6 * n:7 * n].copy(), self._acc, scratch[6 * n:7 * n].copy(), True,
+                             self._ints, self._blob, self._acc)
+
+    def _moment_q(self) -> np.ndarray:
+        """The controlled joints' angles of ``_q_full`` (rad)."""
+        return self._q_full[self._joint_index].copy()
 
     def torque_matrix(self, q: Sequence[float]) -> np.ndarray:
         """The static torque matrix ``A`` (J, M) N m per unit activation at the controlled joints'
-        angles ``q`` (rad; locked joints at their locked angles)."""
+        angles ``q`` (rad; locked joints at their locked angles), from MuJoCo's moment arms (the
+        grid's entries; ``torque_matrix_kernel`` interpolates them)."""
         full = self._q_full.copy()
         full[self._joint_index] = q
         lengths, arms = self._moment_arms.at(full)
         return static_torque_matrix(arms[:, self._joint_index], activation_force_gain(self._props, lengths))
 
     def reset(self, obs: Observation, ref: ReferenceSample) -> None:
-        self._state = initial_state(self.design, obs.q, float(obs.t))
-        self._a = self.torque_matrix(obs.q)
-        self._lam[:] = 0.0
-        self._k = 0
+        n, m, z = self._n, len(self.context.muscles), self._z
+        z[:] = 0.0
+        _initial_core(self.design, obs.q, float(obs.t), z)
+        z[self._o_t0] = float(obs.t)
+        torque_matrix_kernel(np.asarray(obs.q, dtype=np.float64), self._ints, self._blob,
+                             z[self._o_a:self._o_a + n * m].reshape(n, m))
+        self._started = False
 
     def extra_torque(self, t: float) -> np.ndarray | None:
-        """Torque (J,) N m added to the command at ``t`` s: none (a path identification adds a probe)."""
+        """Torque (J,) N m added to the command at ``t`` s: none (a path identification adds a probe;
+        such a controller runs on the Python path)."""
         return None
 
     def compute(self, obs: Observation, ref: ReferenceSample) -> np.ndarray:
-        if self._state is None:
+        if not self._started:
             self.reset(obs, ref)
-        assert self._state is not None
-        t = float(obs.t)
-        if self._k and self._k % self._every == 0:
-            self._a = self.torque_matrix(self._state.posture)
-        self._k += 1
-        self._state, out = arm_canceller_step(self.design, self._state, y=obs.q.tolist(), r=ref.r.tolist(),
-                                                 rdot=ref.rdot.tolist(), t=t)
-        self._out = out
-        self._tau[:] = out.torque
-        extra = self.extra_torque(t)
-        if extra is not None:
-            self._tau += extra
-        self._residual = distribute_torque_kernel(self._a, self._tau, self._lam, self._e, 20)
-        return np.minimum(self._e, 1.0)
+        self._started = True
+        n, z = self._n, self._z
+        extra = self.extra_torque(float(obs.t))
+        z[self._o_extra:self._o_extra + n] = 0.0 if extra is None else extra
+        arm_canceller_kernel(z, np.asarray(obs.q, dtype=np.float64), self._acc, np.asarray(ref.r, dtype=np.float64),
+                             True, self._ints, self._blob, self._acc)
+        return z[self._command_index]
+
+    def compiled_step(self) -> CompiledStep | None:
+        """``arm_canceller_kernel`` over the state vector (the runner's compiled loop); ``None``
+        for a subclass that adds an ``extra_torque`` (Python)."""
+        if type(self).extra_torque is not ArmCanceller.extra_torque:
+            return None
+        return CompiledStep(arm_canceller_kernel, self._z, self._ints, self._blob, self._acc, self._command_index,
+                            self._internal_index, lambda t: None)
 
     @property
     def state(self) -> ArmCancellerState | None:
-        """The current state (``None`` before the first sample)."""
-        return self._state
+        """The current core state (a copy; ``None`` before the first sample)."""
+        return ArmCancellerState(self._z[:_core_size(self._n)].copy(), self._n) if self._started else None
 
     def internals(self) -> Mapping[str, float]:
         """``frequency_hz`` (Hz), ``distribution_residual`` (N m) and per joint ``torque``,
         ``torque_posture``, ``torque_cancel`` (N m), ``residual`` (rad), ``cancel_amplitude`` (N m)."""
-        if self._out is None or self._state is None:
+        if not self._started:
             return {k: float("nan") for k in self._keys}
-        o = self._out
-        values = [o.frequency_hz, self._residual, *self._tau, *o.torque_posture, *o.torque_cancel, *o.residual,
-                  *(abs(c) for c in self._state.c)]
-        return dict(zip(self._keys, (float(v) for v in values)))
+        return dict(zip(self._keys, (float(v) for v in self._z[self._internal_index])))
 
     def internal_names(self) -> tuple[str, ...]:
         return self._keys
 
+    def internal_values(self) -> np.ndarray:
+        if not self._started:
+            return np.full(len(self._keys), np.nan)
+        return self._z[self._internal_index]
+
     def metrics(self) -> Mapping[str, float]:
         """The final frequency estimate (Hz) and each joint's cancelling amplitude (N m)."""
-        if self._state is None:
+        if not self._started:
             return {}
-        out = {"frequency_hz": self._state.omega / (2.0 * math.pi)}
-        for j, c in zip(self.context.joints, self._state.c):
+        st = ArmCancellerState(self._z, self._n)
+        out = {"frequency_hz": st.omega / (2.0 * math.pi)}
+        for j, c in zip(self.context.joints, st.c):
             out[f"cancel_amplitude.{j}"] = abs(c)
         return out

@@ -24,6 +24,7 @@ from typing import Callable
 
 import numpy as np
 
+from fes_bench.controllers.arm_canceller import arm_canceller_kernel
 from fes_bench.controllers.pid import pid_kernel
 from fes_bench.controllers.predictor import predictor_kernel
 from fes_bench.drives.voluntary import voluntary_kernel
@@ -82,7 +83,7 @@ def observe(k, qpos, qadr, out, qcols, sensor_ideal, sensor_every, sensor_delay,
 
 
 #: The controller kernels ``controller_periods`` runs, by its first argument.
-KERNEL_PREDICTOR, KERNEL_PID = 0, 1
+KERNEL_PREDICTOR, KERNEL_PID, KERNEL_ARM_CANCELLER = 0, 1, 2
 
 
 @kernel
@@ -92,8 +93,8 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
                 sensor_every, sensor_delay, noise, quantum, has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints,
                 vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log, has_stim, stim, stimulated):
     """Periods ``k0, k0 + every, ... < k1`` of a run whose controller kernel is ``which``
-    (``KERNEL_PREDICTOR``: ``predictor_kernel``, ``KERNEL_PID``: ``pid_kernel``; they share a
-    signature).
+    (``KERNEL_PREDICTOR``: ``predictor_kernel``, ``KERNEL_PID``: ``pid_kernel``,
+    ``KERNEL_ARM_CANCELLER``: ``arm_canceller_kernel``; they share a signature).
 
     The sensor's arguments (``qcols``, the controlled joints' angle columns of ``out``, to
     ``quantum``) are ``AngleSensor.kernel_arguments``; the voluntary drive's (``has_vol`` to
@@ -118,8 +119,10 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
         # plain bool, and a literal would compile each of them a second time (cold start).
         if which == KERNEL_PREDICTOR:
             predictor_kernel(cstate, y, applied_cmd, r[k], bool(True), ints, blob, acc)
-        else:
+        elif which == KERNEL_PID:
             pid_kernel(cstate, y, applied_cmd, r[k], bool(True), ints, blob, acc)
+        else:
+            arm_canceller_kernel(cstate, y, applied_cmd, r[k], bool(True), ints, blob, acc)
         cmd = cstate[command_index]
         if has_stim:  # the stimulator's period (Simulation.period's order: after the command)
             stimulator_period(k, n, stop, fes_excitation(mode, cmd, pos, neg)[1], *stim)
@@ -139,7 +142,8 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
 
 #: Controller kernel -> its compiled loop.
 LOOPS: dict[Callable, Callable] = {predictor_kernel: functools.partial(controller_periods, KERNEL_PREDICTOR),
-                                   pid_kernel: functools.partial(controller_periods, KERNEL_PID)}
+                                   pid_kernel: functools.partial(controller_periods, KERNEL_PID),
+                                   arm_canceller_kernel: functools.partial(controller_periods, KERNEL_ARM_CANCELLER)}
 
 
 def compiled_loop(kernel: Callable) -> Callable | None:

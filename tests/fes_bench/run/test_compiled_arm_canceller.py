@@ -1,0 +1,73 @@
+"""The whole-arm canceller on the runner's compiled path (issue 17): the compiled loop
+(``controller_periods`` with ``arm_canceller_kernel``) and the Python loop (``compute`` every
+period, which runs the same kernel) give identical results bit for bit, on both whole-arm
+tremor protocols (a noisy sensor, the voluntary drive with its delayed posture loop; the kinetic
+one's moving reference exercises the reference's rate and the posture grid's interpolation).
+
+A run takes the compiled path when the loop registered for ``arm_canceller_kernel`` is called; it
+is forced onto the Python path by ``ArmCanceller.compiled_step`` returning ``None``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fes_bench.controllers.arm_canceller import ArmCanceller, arm_canceller_kernel
+from fes_bench.run import compiled_loops
+from fes_bench.run.load import load_protocol
+from fes_bench.run.protocol_run import run_protocol
+
+ROOT = Path(__file__).resolve().parents[3]
+PROTOCOLS = ROOT / "protocols"
+JOINTS = ("r_shoulder_elev", "r_elbow_flex")
+
+
+def _run(name: str, monkeypatch: pytest.MonkeyPatch, compiled: bool):
+    """(result, loop calls, compute calls) of a 2 s run (no twin) on the compiled or the Python path."""
+    calls = {"loop": 0, "compute": 0}
+    loop = compiled_loops.LOOPS[arm_canceller_kernel]
+
+    def counted_loop(*args):
+        calls["loop"] += 1
+        return loop(*args)
+
+    compute = ArmCanceller.compute
+
+    def counted_compute(self, obs, ref):
+        calls["compute"] += 1
+        return compute(self, obs, ref)
+
+    with monkeypatch.context() as m:
+        m.setitem(compiled_loops.LOOPS, arm_canceller_kernel, counted_loop)
+        m.setattr(ArmCanceller, "compute", counted_compute)
+        if not compiled:
+            m.setattr(ArmCanceller, "compiled_step", lambda self: None)
+        res = run_protocol(load_protocol(PROTOCOLS / name, ["simulation.duration=2.0"]), twin=False)
+    return res, calls["loop"], calls["compute"]
+
+
+@pytest.mark.parametrize("name", ["tremor_postural_arm26.yaml", "tremor_kinetic_arm26.yaml"])
+def test_compiled_loop_is_the_python_loop_bit_for_bit(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    fast, loops, computes = _run(name, monkeypatch, compiled=True)
+    assert loops >= 1 and computes == 1  # the first period in Python, every later one compiled
+    slow, loops_py, computes_py = _run(name, monkeypatch, compiled=False)
+    assert loops_py == 0 and computes_py == 2000  # 1 kHz over 2 s: compute every period
+    a, b = fast.timeseries, slow.timeseries
+    assert list(a.columns) == list(b.columns)
+    prefix = "controller.arm_canceller."
+    for key in ("frequency_hz", "distribution_residual"):
+        assert prefix + key in a, key
+    for field in ("torque", "torque_posture", "torque_cancel", "residual", "cancel_amplitude"):
+        for j in JOINTS:
+            assert f"{prefix}{field}.{j}" in a, (field, j)
+    for c in a.columns:
+        assert np.array_equal(a[c].to_numpy(), b[c].to_numpy(), equal_nan=True), c
+    assert json.dumps(fast.metrics, sort_keys=True) == json.dumps(slow.metrics, sort_keys=True)
+    # the canceller ran (after its 1 s start): cancelling torque and excitations on the muscles
+    t = a["time"].to_numpy()
+    assert np.abs(a[prefix + "torque_cancel.r_elbow_flex"].to_numpy()[t > 1.2]).max() > 0.0
+    assert np.all(np.isfinite(a[prefix + "frequency_hz"].to_numpy()[1:]))
