@@ -74,7 +74,7 @@ from fes_bench.controllers.base import (
 )
 from fes_bench.controllers.torque_distribution import (activation_force_gain, distribute_torque_kernel,
                                                       static_torque_matrix)
-from fes_bench.controllers.tremor_canceller import Biquad, biquad_step, butterworth2, canceller_problems
+from fes_bench.controllers.tremor_canceller import Biquad, butterworth2, canceller_problems
 
 Vector = tuple[float, ...]
 Rows = tuple[Vector, ...]
