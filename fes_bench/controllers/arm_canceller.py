@@ -293,7 +293,7 @@ class ArmCancellerDesign:
 
 # --------------------------------------------------------------------------------------------
 # The compiled step (numba). The state is one float vector ``z``; complex numbers are (re, im)
-# pairs. The core part (``n`` joints; ``_core_size``): high-pass, low-pass and posture filters'
+# pairs. The core part (``n`` joints; ``_core_offsets``): high-pass, low-pass and posture filters'
 # states (2 n each), posture y_p (n), integral (n), phase, omega, W (2 n), C (2 n), t, then the
 # recorded outputs: frequency (Hz), distribution residual, torque, torque_posture, torque_cancel,
 # residual s, |C| (n each) -- the controller's internals in ``internal_names`` order.
@@ -308,13 +308,42 @@ _B_HP, _B_LP, _B_PF = 10, 15, 20
 _B_JOINTS = 25
 
 
-def _core_size(n: int) -> int:
-    return 17 * n + 5
+@kernel
+def _core_offsets(n):
+    """Where each part of the core state of ``n`` joints starts (the layout above, defined once):
+    high-pass, low-pass, posture filter, posture, integral, phase, omega, W, C, t, frequency_hz,
+    distribution residual, torque, torque_posture, torque_cancel, residual, |C|; then the size."""
+    freq = 12 * n + 3
+    return (0, 2 * n, 4 * n, 6 * n, 7 * n, 8 * n, 8 * n + 1, 8 * n + 2, 10 * n + 2, 12 * n + 2,
+            freq, freq + 1, freq + 2, freq + 2 + n, freq + 2 + 2 * n, freq + 2 + 3 * n, freq + 2 + 4 * n,
+            freq + 2 + 5 * n)
 
 
-def _z_frequency(n: int) -> int:
-    """Index of the recorded outputs (frequency_hz, then the other internals) in the state."""
-    return 12 * n + 3
+class CoreLayout(NamedTuple):
+    """``_core_offsets`` by name, for the Python side."""
+
+    highpass: int
+    lowpass: int
+    posture_filter: int
+    posture: int
+    integral: int
+    phase: int
+    omega: int
+    w: int
+    c: int
+    t: int
+    frequency: int
+    distribution_residual: int
+    torque: int
+    torque_posture: int
+    torque_cancel: int
+    residual: int
+    cancel_amplitude: int
+    size: int
+
+    @classmethod
+    def of(cls, n: int) -> "CoreLayout":
+        return cls(*_core_offsets(n))
 
 
 @kernel
@@ -335,10 +364,8 @@ def arm_core_kernel(z, y, r, rdot, t, ints, blob):
     torques go to ``z``'s torque (posture + cancelling, N m), torque_posture, torque_cancel."""
     n, kt = ints[0], ints[1]
     dt = blob[_B_DT]
-    o_hp, o_lp, o_pf, o_post, o_int = 0, 2 * n, 4 * n, 6 * n, 7 * n
-    o_phase, o_omega, o_w, o_c, o_t = 8 * n, 8 * n + 1, 8 * n + 2, 10 * n + 2, 12 * n + 2
-    o_freq = 12 * n + 3
-    o_tau, o_taup, o_tauc, o_res, o_camp = o_freq + 2, o_freq + 2 + n, o_freq + 2 + 2 * n, o_freq + 2 + 3 * n, o_freq + 2 + 4 * n
+    (o_hp, o_lp, o_pf, o_post, o_int, o_phase, o_omega, o_w, o_c, o_t, o_freq, _, o_tau, o_taup, o_tauc, o_res,
+     o_camp, _) = _core_offsets(n)
     b_fw, b_kp, b_ki, b_kd, b_zmax, b_tmax = (_B_JOINTS, _B_JOINTS + n, _B_JOINTS + 2 * n, _B_JOINTS + 3 * n,
                                               _B_JOINTS + 4 * n, _B_JOINTS + 5 * n)
     b_s = _B_JOINTS + 6 * n
@@ -462,17 +489,17 @@ def arm_canceller_kernel(z, y, applied, r, integrate, ints, blob, metrics):
     excitations ``min(1, e)`` at the state's command slots."""
     n, m, every, max_it = ints[0], ints[2], ints[3], ints[4]
     dt = blob[_B_DT]
-    core = 17 * n + 5
+    layout = _core_offsets(n)
+    o_post, o_dres, o_tau, core = layout[3], layout[11], layout[12], layout[17]
     o_k, o_t0, o_rprev = core, core + 1, core + 2
     o_extra, o_lam, o_a = o_rprev + n, o_rprev + 2 * n, o_rprev + 3 * n
     o_e = o_a + n * m
     o_cmd = o_e + m
-    o_tau = 12 * n + 5
     k = int(z[o_k])
     t = z[o_t0] + k * dt
     a = z[o_a:o_a + n * m].reshape((n, m))
     if k > 0 and k % every == 0:
-        torque_matrix_kernel(z[6 * n:7 * n], ints, blob, a)
+        torque_matrix_kernel(z[o_post:o_post + n], ints, blob, a)
     rdot = np.empty(n)
     for i in range(n):
         rdot[i] = (r[i] - z[o_rprev + i]) / dt if k > 0 else 0.0
@@ -482,7 +509,7 @@ def arm_canceller_kernel(z, y, applied, r, integrate, ints, blob, metrics):
     for i in range(n):
         z[o_tau + i] += z[o_extra + i]
     e = z[o_e:o_e + m]
-    z[12 * n + 4] = distribute_torque_kernel(a, z[o_tau:o_tau + n], z[o_lam:o_lam + n], e, max_it)
+    z[o_dres] = distribute_torque_kernel(a, z[o_tau:o_tau + n], z[o_lam:o_lam + n], e, max_it)
     for i in range(m):
         z[o_cmd + i] = min(e[i], 1.0)
 
@@ -494,58 +521,65 @@ class ArmCancellerState(NamedTuple):
     z: np.ndarray
     n: int
 
+    @property
+    def layout(self) -> CoreLayout:
+        return CoreLayout.of(self.n)
+
     def _pairs(self, o: int) -> tuple[tuple[float, float], ...]:
         return tuple((float(self.z[o + 2 * i]), float(self.z[o + 2 * i + 1])) for i in range(self.n))
 
     def _complex(self, o: int) -> tuple[complex, ...]:
         return tuple(complex(self.z[o + 2 * i], self.z[o + 2 * i + 1]) for i in range(self.n))
 
+    def _floats(self, o: int) -> tuple[float, ...]:
+        return tuple(float(v) for v in self.z[o:o + self.n])
+
     @property
     def highpass(self) -> tuple[tuple[float, float], ...]:
-        return self._pairs(0)
+        return self._pairs(self.layout.highpass)
 
     @property
     def lowpass(self) -> tuple[tuple[float, float], ...]:
-        return self._pairs(2 * self.n)
+        return self._pairs(self.layout.lowpass)
 
     @property
     def posture_filter(self) -> tuple[tuple[float, float], ...]:
-        return self._pairs(4 * self.n)
+        return self._pairs(self.layout.posture_filter)
 
     @property
     def posture(self) -> tuple[float, ...]:
         """y_p, the low-passed angles (rad)."""
-        return tuple(float(v) for v in self.z[6 * self.n:7 * self.n])
+        return self._floats(self.layout.posture)
 
     @property
     def integral(self) -> tuple[float, ...]:
         """int (r - y_p) dt (rad s)."""
-        return tuple(float(v) for v in self.z[7 * self.n:8 * self.n])
+        return self._floats(self.layout.integral)
 
     @property
     def phase(self) -> float:
         """phi (rad, in [0, 2 pi))."""
-        return float(self.z[8 * self.n])
+        return float(self.z[self.layout.phase])
 
     @property
     def omega(self) -> float:
         """The frequency estimate (rad/s)."""
-        return float(self.z[8 * self.n + 1])
+        return float(self.z[self.layout.omega])
 
     @property
     def w(self) -> tuple[complex, ...]:
         """The WFLC phasors of the reconstructed tremor (rad)."""
-        return self._complex(8 * self.n + 2)
+        return self._complex(self.layout.w)
 
     @property
     def c(self) -> tuple[complex, ...]:
         """The cancelling torque phasors (N m)."""
-        return self._complex(10 * self.n + 2)
+        return self._complex(self.layout.c)
 
     @property
     def t(self) -> float:
         """Time of the last sample (s)."""
-        return float(self.z[12 * self.n + 2])
+        return float(self.z[self.layout.t])
 
 
 class ArmCancellerOutput(NamedTuple):
@@ -569,28 +603,28 @@ def _biquad_rest(section: Biquad, y0: float) -> tuple[float, float]:
 
 def _initial_core(design: ArmCancellerDesign, y0: Sequence[float], t0: float, z: np.ndarray) -> None:
     """Filters at rest on ``y0``, phase 0, the initial frequency, no phasors, into ``z[:core]``."""
-    n = design.n_joints
-    z[:_core_size(n)] = 0.0
+    o = CoreLayout.of(design.n_joints)
+    z[:o.size] = 0.0
     for i, v in enumerate(float(v) for v in y0):
-        z[2 * i:2 * i + 2] = _biquad_rest(design.highpass, v)
-        z[4 * n + 2 * i:4 * n + 2 * i + 2] = _biquad_rest(design.posture_lowpass, v)
-        z[6 * n + i] = v
-    z[8 * n + 1] = 2.0 * math.pi * design.params.initial_frequency_hz
-    z[12 * n + 2] = float(t0)
+        z[o.highpass + 2 * i:o.highpass + 2 * i + 2] = _biquad_rest(design.highpass, v)
+        z[o.posture_filter + 2 * i:o.posture_filter + 2 * i + 2] = _biquad_rest(design.posture_lowpass, v)
+        z[o.posture + i] = v
+    z[o.omega] = 2.0 * math.pi * design.params.initial_frequency_hz
+    z[o.t] = float(t0)
 
 
 def initial_state(design: ArmCancellerDesign, y0: Sequence[float], t0: float = 0.0) -> ArmCancellerState:
     """Filters at rest on the angles ``y0`` (rad), phase 0, the initial frequency, no phasors."""
     n = design.n_joints
-    z = np.zeros(_core_size(n))
+    z = np.zeros(CoreLayout.of(n).size)
     _initial_core(design, y0, t0, z)
     return ArmCancellerState(z, n)
 
 
 def _output(z: np.ndarray, n: int) -> ArmCancellerOutput:
-    o = _z_frequency(n) + 2
-    part = [tuple(float(v) for v in z[o + s * n:o + (s + 1) * n]) for s in range(4)]
-    return ArmCancellerOutput(part[0], part[1], part[2], part[3], float(z[_z_frequency(n)]))
+    o = CoreLayout.of(n)
+    part = [tuple(float(v) for v in z[k:k + n]) for k in (o.torque, o.torque_posture, o.torque_cancel, o.residual)]
+    return ArmCancellerOutput(*part, float(z[o.frequency]))
 
 
 def arm_canceller_step(design: ArmCancellerDesign, state: ArmCancellerState, *, y: Sequence[float],
@@ -665,7 +699,8 @@ class ArmCanceller(Controller):
         self._blob.setflags(write=False)
         self._ints.setflags(write=False)
         self._acc = np.zeros(0)
-        core = _core_size(n)
+        self._layout = layout = CoreLayout.of(n)
+        core = layout.size
         self._o_k, self._o_t0, self._o_rprev = core, core + 1, core + 2
         self._o_extra, self._o_lam, self._o_a = core + 2 + n, core + 2 + 2 * n, core + 2 + 3 * n
         self._o_cmd = self._o_a + n * m + m
@@ -676,14 +711,14 @@ class ArmCanceller(Controller):
         for kind in ("torque", "torque_posture", "torque_cancel", "residual", "cancel_amplitude"):
             keys += [f"{kind}.{j}" for j in context.joints]
         self._keys = tuple(keys)
-        self._internal_index = np.arange(_z_frequency(n), _z_frequency(n) + len(keys), dtype=np.int64)
+        self._internal_index = np.arange(layout.frequency, layout.frequency + len(keys), dtype=np.int64)
         self._command_index = np.arange(self._o_cmd, self._o_cmd + m, dtype=np.int64)
         # load the compiled kernels now, not in the run's first period (on a scratch state)
         scratch = self._z.copy()
         _initial_core(d, self._moment_q(), 0.0, scratch)
-        torque_matrix_kernel(scratch[6 * n:7 * n], self._ints, self._blob,
-                             scratch[self._o_a:self._o_a + n * m].reshape(n, m))
-        arm_canceller_kernel(scratch, scratch[6 * n:7 * n].copy(), self._acc, scratch[6 * n:7 * n].copy(), True,
+        q = scratch[layout.posture:layout.posture + n]
+        torque_matrix_kernel(q, self._ints, self._blob, scratch[self._o_a:self._o_a + n * m].reshape(n, m))
+        arm_canceller_kernel(scratch, q.copy(), self._acc, q.copy(), True,
                              self._ints, self._blob, self._acc)
 
     def _moment_q(self) -> np.ndarray:
@@ -735,7 +770,7 @@ class ArmCanceller(Controller):
     @property
     def state(self) -> ArmCancellerState | None:
         """The current core state (a copy; ``None`` before the first sample)."""
-        return ArmCancellerState(self._z[:_core_size(self._n)].copy(), self._n) if self._started else None
+        return ArmCancellerState(self._z[:self._layout.size].copy(), self._n) if self._started else None
 
     def internals(self) -> Mapping[str, float]:
         """``frequency_hz`` (Hz), ``distribution_residual`` (N m) and per joint ``torque``,
