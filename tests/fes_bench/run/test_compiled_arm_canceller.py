@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 from fes_bench.controllers.arm_canceller import ArmCanceller, arm_canceller_kernel
-from fes_bench.run import compiled_loops
 from fes_bench.run.load import load_protocol
 from fes_bench.run.protocol_run import run_protocol
 
@@ -26,35 +25,17 @@ PROTOCOLS = ROOT / "protocols"
 JOINTS = ("r_shoulder_elev", "r_elbow_flex")
 
 
-def _run(name: str, monkeypatch: pytest.MonkeyPatch, compiled: bool):
+def _run(counted_run, name: str, compiled: bool):
     """(result, loop calls, compute calls) of a 2 s run (no twin) on the compiled or the Python path."""
-    calls = {"loop": 0, "compute": 0}
-    loop = compiled_loops.LOOPS[arm_canceller_kernel]
-
-    def counted_loop(*args):
-        calls["loop"] += 1
-        return loop(*args)
-
-    compute = ArmCanceller.compute
-
-    def counted_compute(self, obs, ref):
-        calls["compute"] += 1
-        return compute(self, obs, ref)
-
-    with monkeypatch.context() as m:
-        m.setitem(compiled_loops.LOOPS, arm_canceller_kernel, counted_loop)
-        m.setattr(ArmCanceller, "compute", counted_compute)
-        if not compiled:
-            m.setattr(ArmCanceller, "compiled_step", lambda self: None)
-        res = run_protocol(load_protocol(PROTOCOLS / name, ["simulation.duration=2.0"]), twin=False)
-    return res, calls["loop"], calls["compute"]
+    protocol = load_protocol(PROTOCOLS / name, ["simulation.duration=2.0"])
+    return counted_run(ArmCanceller, arm_canceller_kernel, lambda: run_protocol(protocol, twin=False), compiled)
 
 
 @pytest.mark.parametrize("name", ["tremor_postural_arm26.yaml", "tremor_kinetic_arm26.yaml"])
-def test_compiled_loop_is_the_python_loop_bit_for_bit(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    fast, loops, computes = _run(name, monkeypatch, compiled=True)
+def test_compiled_loop_is_the_python_loop_bit_for_bit(name: str, counted_run) -> None:
+    fast, loops, computes = _run(counted_run, name, compiled=True)
     assert loops >= 1 and computes == 1  # the first period in Python, every later one compiled
-    slow, loops_py, computes_py = _run(name, monkeypatch, compiled=False)
+    slow, loops_py, computes_py = _run(counted_run, name, compiled=False)
     assert loops_py == 0 and computes_py == 2000  # 1 kHz over 2 s: compute every period
     a, b = fast.timeseries, slow.timeseries
     assert list(a.columns) == list(b.columns)

@@ -16,7 +16,6 @@ import pytest
 
 from fes_bench.controllers.base import ControllerContext, Observation, ReferenceSample
 from fes_bench.controllers.pid import PID, PIDParams, pid_kernel
-from fes_bench.run import compiled_loops
 from fes_bench.run.load import load_protocol
 from fes_bench.run.runner import simulate
 
@@ -29,35 +28,17 @@ VARIANT = ["controller.params.feedforward=0.1", "controller.params.limit=0.4",
            "reference.r_elbow_flex.signal.sine.amplitude=50.0"]
 
 
-def _run(sets: list[str], monkeypatch: pytest.MonkeyPatch, compiled: bool):
+def _run(counted_run, sets: list[str], compiled: bool):
     """(result, loop calls, compute calls) of a 2 s run on the compiled or the Python path."""
-    calls = {"loop": 0, "compute": 0}
-    loop = compiled_loops.LOOPS[pid_kernel]
-
-    def counted_loop(*args):
-        calls["loop"] += 1
-        return loop(*args)
-
-    compute = PID.compute
-
-    def counted_compute(self, obs, ref):
-        calls["compute"] += 1
-        return compute(self, obs, ref)
-
-    with monkeypatch.context() as m:
-        m.setitem(compiled_loops.LOOPS, pid_kernel, counted_loop)
-        m.setattr(PID, "compute", counted_compute)
-        if not compiled:
-            m.setattr(PID, "compiled_step", lambda self: None)
-        res = simulate(load_protocol(PROTOCOL, ["simulation.duration=2.0", *sets]))
-    return res, calls["loop"], calls["compute"]
+    protocol = load_protocol(PROTOCOL, ["simulation.duration=2.0", *sets])
+    return counted_run(PID, pid_kernel, lambda: simulate(protocol), compiled)
 
 
 @pytest.mark.parametrize("sets", [[], VARIANT], ids=["default", "feedforward_limit_saturating"])
-def test_compiled_loop_is_the_python_loop_bit_for_bit(sets, monkeypatch) -> None:
-    fast, loops, computes = _run(sets, monkeypatch, compiled=True)
+def test_compiled_loop_is_the_python_loop_bit_for_bit(sets, counted_run) -> None:
+    fast, loops, computes = _run(counted_run, sets, compiled=True)
     assert loops >= 1 and computes == 1  # the first period in Python, every later one compiled
-    slow, loops_py, computes_py = _run(sets, monkeypatch, compiled=False)
+    slow, loops_py, computes_py = _run(counted_run, sets, compiled=False)
     assert loops_py == 0 and computes_py == 2000  # 1 kHz over 2 s: compute every period
     a, b = fast.timeseries, slow.timeseries
     assert list(a.columns) == list(b.columns)

@@ -20,7 +20,6 @@ from fes_bench.controllers.predictor import predictor_kernel
 from fes_bench.controllers import CONTROLLERS
 from fes_bench.drives.voluntary import voluntary_kernel
 from fes_bench.plant.sensors import measure_kernel
-from fes_bench.run import compiled_loops
 from fes_bench.run.load import load_protocol
 from fes_bench.run.protocol_run import run_protocol
 
@@ -42,33 +41,22 @@ CASES = [
 ]
 
 
-def _run(name: str, variant: str | None, sets: list[str], monkeypatch: pytest.MonkeyPatch, compiled: bool):
+def _run(counted_run, name: str, variant: str | None, sets: list[str], compiled: bool):
     """(result, loop calls) of a 2 s run (no twin) on the compiled or the Python path."""
     protocol = load_protocol(PROTOCOLS / name, ["simulation.duration=2.0", *sets], variant)
     cls = CONTROLLERS[protocol.controller.name]
-    kernel = KERNELS[protocol.controller.name]
-    loop = compiled_loops.LOOPS[kernel]
-    calls = {"loop": 0}
-
-    def counted_loop(*args):
-        calls["loop"] += 1
-        return loop(*args)
-
-    with monkeypatch.context() as m:
-        m.setitem(compiled_loops.LOOPS, kernel, counted_loop)
-        if not compiled:
-            m.setattr(cls, "compiled_step", lambda self: None)
-        res = run_protocol(protocol, twin=False)
-    return res, calls["loop"]
+    res, loops, _ = counted_run(cls, KERNELS[protocol.controller.name], lambda: run_protocol(protocol, twin=False),
+                                compiled)
+    return res, loops
 
 
 @pytest.mark.parametrize("name,variant,sets", CASES,
                          ids=["postural_elbow", "postural_elbow_pid", "kinetic_elbow_pid", "postural_arm26",
                               "postural_elbow_pid_slow_delayed_quantised_sensor", "stim_pid", "stim_predictor"])
-def test_tremor_compiled_loop_is_the_python_loop_bit_for_bit(name, variant, sets, monkeypatch) -> None:
-    fast, loops = _run(name, variant, sets, monkeypatch, compiled=True)
+def test_tremor_compiled_loop_is_the_python_loop_bit_for_bit(name, variant, sets, counted_run) -> None:
+    fast, loops = _run(counted_run, name, variant, sets, compiled=True)
     assert loops >= 2  # the loading call and the periods after the first
-    slow, loops_py = _run(name, variant, sets, monkeypatch, compiled=False)
+    slow, loops_py = _run(counted_run, name, variant, sets, compiled=False)
     assert loops_py == 0
     a, b = fast.timeseries, slow.timeseries
     assert list(a.columns) == list(b.columns)
