@@ -59,7 +59,7 @@ from typing import Any, ClassVar, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from arm_models.arm26 import MomentArms, coordinate_ranges
+from arm_models.arm26 import ARM26_MUSCLES, MomentArms, coordinate_ranges
 from muscles.jit import kernel
 from muscles.thelen2003 import Thelen2003Properties
 
@@ -140,6 +140,20 @@ class ArmCancellerParams:
         path_gain: per frequency, ``|G_ij|`` row-major over (output joint i, command joint j) in
             ``ARM_JOINTS`` order restricted to the controlled joints (rad per N m, >= 0).
         path_phase_deg: per frequency, ``arg G_ij`` (deg, unwrapped along frequency; a lag < 0).
+        cancel_direction_deg: two joints only: restrict the cancelling torque to the line of
+            direction ``d = (cos theta, sin theta)`` in the (first joint, second joint) torque
+            plane (deg), ``C = d (d . C)`` after every update (``None``: each joint its own
+            phasor). Behind electrodes whose torques do not positively span the plane, a sinusoidal
+            torque is deliverable only along a line whose both directions they make
+            (``docs/arm_canceller.md``, "Through the stimulator"); identify the path along it
+            (``tools/identify_arm_path.py --direction-deg``).
+        held_activation: commanding electrodes, the patient's own (neural) activation of each
+            muscle at the held posture, in Arm26's muscle order (empty: 0). A stimulated
+            activation ``a_s`` adds only ``(1 - a_n) a_s`` to it (``docs/stimulation.md``), so the
+            distribution scales each muscle's column by ``1 - a_n``; a patient co-contracting a
+            muscle at 0.7 to hold the posture leaves its electrode 30 % of its effect. Identified
+            with the path (``tools/identify_arm_path.py``); unused with one excitation per muscle
+            (FES then adds to the neural excitation itself).
     """
 
     initial_frequency_hz: float = 6.0
@@ -164,6 +178,8 @@ class ArmCancellerParams:
     path_frequency_hz: Vector = PATH_FREQUENCY_HZ
     path_gain: Rows = PATH_GAIN
     path_phase_deg: Rows = PATH_PHASE_DEG
+    held_activation: Vector = ()
+    cancel_direction_deg: float | None = None
 
     def problems(self, n_joints: int, sample_time: float) -> list[tuple[str, str]]:
         """``(key, message)`` for every value out of range, for ``n_joints`` controlled joints
@@ -196,6 +212,15 @@ class ArmCancellerParams:
                 out.append((key, "entries must be finite"))
         if not out and any(v < 0 for row in self.path_gain for v in row):
             out.append(("path_gain", "entries must be >= 0"))
+        if self.cancel_direction_deg is not None:
+            if n_joints != 2:
+                out.append(("cancel_direction_deg", f"needs two controlled joints, got {n_joints}"))
+            elif not math.isfinite(self.cancel_direction_deg):
+                out.append(("cancel_direction_deg", "must be finite"))
+        if len(self.held_activation) not in (0, len(ARM26_MUSCLES)):
+            out.append(("held_activation", f"needs one value per muscle ({', '.join(ARM26_MUSCLES)}) or none"))
+        elif any(not 0.0 <= v < 1.0 for v in self.held_activation):
+            out.append(("held_activation", "entries must be in [0, 1)"))
         return out
 
 
@@ -277,7 +302,12 @@ class ArmCancellerDesign:
         for section in (hp, lp, pf):
             scalars += [*section.b, *section.a]
         tables = [np.array([[v.real, v.imag] for row in rows for v in row]).ravel() for rows in (s_rows, m_rows)]
-        blob = np.concatenate([np.array(scalars, dtype=float), fw, kp, ki, kd, integral_max, torque_max, *tables])
+        direction = np.zeros(n_joints)  # zeros: no restriction
+        if params.cancel_direction_deg is not None:
+            theta = math.radians(params.cancel_direction_deg)
+            direction = np.array([math.cos(theta), math.sin(theta)])
+        blob = np.concatenate([np.array(scalars, dtype=float), fw, kp, ki, kd, integral_max, torque_max, direction,
+                               *tables])
         ints = np.array([n_joints, len(s_rows)], dtype=np.int64)
         blob.setflags(write=False)
         ints.setflags(write=False)
@@ -301,7 +331,8 @@ class ArmCancellerDesign:
 
 #: ``design.blob``'s scalars: dt, start_time, k_w, mu_w, a_min^2, mu_c, omega_min, omega_max,
 #: the table's omega0 and step, then the three biquads (b0, b1, b2, a1, a2 each); per joint
-#: frequency weights, kp, ki, kd, integral bound, torque_max (n each); then ``S`` and ``M``
+#: frequency weights, kp, ki, kd, integral bound, torque_max, cancelling direction (n each; the
+#: direction all zeros: none); then ``S`` and ``M``
 #: (K n n (re, im) each, row-major).
 _B_DT, _B_START, _B_KW, _B_MUW, _B_AMIN2, _B_MUC, _B_WMIN, _B_WMAX, _B_OMEGA0, _B_TSTEP = range(10)
 _B_HP, _B_LP, _B_PF = 10, 15, 20
@@ -368,7 +399,8 @@ def arm_core_kernel(z, y, r, rdot, t, ints, blob):
      o_camp, _) = _core_offsets(n)
     b_fw, b_kp, b_ki, b_kd, b_zmax, b_tmax = (_B_JOINTS, _B_JOINTS + n, _B_JOINTS + 2 * n, _B_JOINTS + 3 * n,
                                               _B_JOINTS + 4 * n, _B_JOINTS + 5 * n)
-    b_s = _B_JOINTS + 6 * n
+    b_dir = _B_JOINTS + 6 * n
+    b_s = _B_JOINTS + 7 * n
     b_m = b_s + kt * n * n * 2
     # 1. band-pass (the residual s) and the posture's low-pass
     for i in range(n):
@@ -434,6 +466,17 @@ def arm_core_kernel(z, y, r, rdot, t, ints, blob):
                 c_im *= tmax / a
             z[o_c + 2 * j] = c_re
             z[o_c + 2 * j + 1] = c_im
+        norm = 0.0
+        for j in range(n):
+            norm += blob[b_dir + j] * blob[b_dir + j]
+        if norm > 0.0:  # onto the cancelling line: C = d (d . C)
+            p_re, p_im = 0.0, 0.0
+            for j in range(n):
+                p_re += blob[b_dir + j] * z[o_c + 2 * j]
+                p_im += blob[b_dir + j] * z[o_c + 2 * j + 1]
+            for j in range(n):
+                z[o_c + 2 * j] = blob[b_dir + j] * p_re
+                z[o_c + 2 * j + 1] = blob[b_dir + j] * p_im
     # 6. command one sample ahead
     phi = (phi + omega * dt) % (2.0 * math.pi)
     rot_re, rot_im = math.cos(phi), math.sin(phi)
@@ -643,7 +686,8 @@ def arm_canceller_step(design: ArmCancellerDesign, state: ArmCancellerState, *, 
 @register_controller
 class ArmCanceller(Controller):
     """Joint-space posture hold + MIMO feed-forward tremor canceller, distributed to the muscles
-    through the nominal model's moment arms (one excitation per muscle).
+    through the nominal model's moment arms (one excitation per muscle; behind a stimulator, one
+    command per electrode, through the muscles each reaches).
 
     One period is ``arm_canceller_kernel`` (numba) over a state vector, called by ``compute`` and,
     through ``compiled_step``, by the runner's compiled loop: both paths run the same compiled
@@ -657,7 +701,7 @@ class ArmCanceller(Controller):
         "identified coupled path, joint torques distributed to muscles by their moment arms (measured angles only)"
     )
     observes: ClassVar[str] = OBSERVES_JOINT_ANGLE
-    command_kinds: ClassVar[tuple[str, ...]] = ("muscle",)
+    command_kinds: ClassVar[tuple[str, ...]] = ("muscle", "channel")
     Params = ArmCancellerParams
     #: Spacing of the torque matrix's posture grid (deg).
     TORQUE_GRID_DEG: ClassVar[float] = 2.0
@@ -671,9 +715,11 @@ class ArmCanceller(Controller):
 
     def __init__(self, params: ArmCancellerParams, context: ControllerContext):
         super().__init__(params, context)
-        if context.command_kind != "muscle":
-            raise ValueError(f"{self.name}: emits one excitation per muscle (no mapping); got command_kind "
-                             f"{context.command_kind!r}")
+        if context.command_kind not in self.command_kinds:
+            raise ValueError(f"{self.name}: emits one excitation per muscle (no mapping) or one command per "
+                             f"electrode; got command_kind {context.command_kind!r}")
+        if context.command_kind == "channel" and context.electrode_reach is None:
+            raise ValueError(f"{self.name}: command_kind 'channel' needs the electrodes' reach (context.electrode_reach)")
         spec = context.nominal
         if spec is None or not hasattr(spec, "muscle_properties"):
             raise ValueError(f"{self.name}: needs the nominal Arm26 (context.nominal)")
@@ -682,8 +728,10 @@ class ArmCanceller(Controller):
         self._props = [Thelen2003Properties(name=m, **dict(spec.muscle_properties[m])) for m in context.muscles]
         self._moment_arms = MomentArms(spec)
         self._q_full = np.array([context.locked_joints.get(j, 0.0) for j in ARM_JOINTS], dtype=float)
+        held = dict(zip(ARM26_MUSCLES, params.held_activation))
+        self._headroom = np.array([1.0 - held.get(m, 0.0) for m in context.muscles])
         self._every = max(1, int(round(params.distribution_period / context.sample_time)))
-        n, m = len(context.joints), len(context.muscles)
+        n, m = len(context.joints), len(self.command_names)
         # the torque matrix on the posture grid
         ranges = coordinate_ranges()
         step = math.radians(self.TORQUE_GRID_DEG)
@@ -728,14 +776,21 @@ class ArmCanceller(Controller):
     def torque_matrix(self, q: Sequence[float]) -> np.ndarray:
         """The static torque matrix ``A`` (J, M) N m per unit activation at the controlled joints'
         angles ``q`` (rad; locked joints at their locked angles), from MuJoCo's moment arms (the
-        grid's entries; ``torque_matrix_kernel`` interpolates them)."""
+        grid's entries; ``torque_matrix_kernel`` interpolates them). Commanding electrodes
+        (``command_kind`` ``"channel"``), ``A R^T`` (J, electrodes) with ``R`` the electrodes' reach:
+        N m per unit channel command (a fraction of the fused tetanic force), so that the
+        distribution works in electrode space (an electrode's spill-over onto a muscle of the other
+        joint is in its column)."""
         full = self._q_full.copy()
         full[self._joint_index] = q
         lengths, arms = self._moment_arms.at(full)
-        return static_torque_matrix(arms[:, self._joint_index], activation_force_gain(self._props, lengths))
+        a = static_torque_matrix(arms[:, self._joint_index], activation_force_gain(self._props, lengths))
+        if self.context.command_kind == "channel":  # per electrode: the torques of the muscles it reaches
+            a = (a * self._headroom) @ self.context.electrode_reach.T
+        return a
 
     def reset(self, obs: Observation, ref: ReferenceSample) -> None:
-        n, m, z = self._n, len(self.context.muscles), self._z
+        n, m, z = self._n, len(self.command_names), self._z
         z[:] = 0.0
         _initial_core(self.design, obs.q, float(obs.t), z)
         z[self._o_t0] = float(obs.t)

@@ -33,8 +33,10 @@ class ControllerContext:
         joints: controlled joints (a subset of the arm's free joints), e.g. ``("r_elbow_flex",)``.
         muscles: all muscles of the arm, in engine order.
         sample_time: controller period (s).
-        command_kind: ``"muscle"`` (one excitation per muscle) or ``"joint"`` (one signed
-            virtual command per controlled joint, split by the excitation mapping).
+        command_kind: ``"muscle"`` (one excitation per muscle), ``"joint"`` (one signed
+            virtual command per controlled joint, split by the excitation mapping) or
+            ``"channel"`` (one command in [0, 1] per electrode, straight to the stimulator: a
+            fraction of the fused tetanic force with ``inverse_recruitment``).
         nominal: the controller's own nominal model description (an
             ``arm_models.arm26.Arm26Spec`` and muscle-model name for model-based controllers);
             never the plant's objects, so the plant may differ.
@@ -46,6 +48,11 @@ class ControllerContext:
             (``None``: not given; a controller that needs it says so).
         extras: controller-specific hooks a controller documents (e.g. the ASMC chain's
             ``moment_arms`` and ``muscle_properties`` test doubles); the runner passes none.
+        electrodes: with a stimulator between the controller and the muscles (the protocol's
+            ``stimulation`` block), its channels (electrodes) in order; empty without one.
+        electrode_reach: (electrodes, muscles) fraction of each muscle's motor units an electrode
+            reaches (the block's channel weights, 0 where it reaches none): what a clinician knows
+            of the electrodes placed. ``None`` without a stimulator.
     """
 
     joints: tuple[str, ...]
@@ -58,6 +65,8 @@ class ControllerContext:
     locked_joints: Mapping[str, float] = field(default_factory=dict)
     timestep: float | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
+    electrodes: tuple[str, ...] = ()
+    electrode_reach: np.ndarray | None = None
 
 
 class Observation(NamedTuple):
@@ -124,9 +133,11 @@ class Controller(abc.ABC):
 
     @property
     def command_names(self) -> tuple[str, ...]:
-        """Names of the command vector's entries (muscles or joints)."""
+        """Names of the command vector's entries (muscles, joints or electrodes)."""
         if self.context.command_kind == "joint":
             return self.context.joints
+        if self.context.command_kind == "channel":
+            return self.context.electrodes
         return self.context.muscles
 
     def reset(self, obs: Observation, ref: ReferenceSample) -> None:

@@ -30,7 +30,7 @@ from fes_bench.controllers.predictor import predictor_kernel
 from fes_bench.drives.voluntary import voluntary_kernel
 from fes_bench.plant.engine import state_views as _engine_views
 from fes_bench.plant.sensors import measure_kernel, sample_source
-from fes_bench.run.kernels import combine_advance, fes_excitation
+from fes_bench.run.kernels import combine_advance, stimulator_input
 from fes_bench.stimulation.kernel import stimulator_period
 from muscles.jit import invalidate_stale_caches, kernel
 
@@ -125,7 +125,7 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
             arm_canceller_kernel(cstate, y, applied_cmd, r[k], bool(True), ints, blob, acc)
         cmd = cstate[command_index]
         if has_stim:  # the stimulator's period (Simulation.period's order: after the command)
-            stimulator_period(k, n, stop, fes_excitation(mode, cmd, pos, neg)[1], *stim)
+            stimulator_period(k, n, stop, stimulator_input(mode, cmd, pos, neg), *stim)
         status, steps, index, applied_cmd = combine_advance(
             mode, cmd, pos, neg, passive, vol_k, requested, applied, cmd_log, fes_log, k, stop, n,
             addr, idx, params, state, torque, tremor_torque, bool(False), h, t, out, limits, y, meas_log,

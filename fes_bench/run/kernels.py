@@ -24,7 +24,7 @@ invalidate_stale_caches([_HERE], [_os.path.dirname(_os.path.abspath(_muscles.__f
                                   _os.path.join(_PACKAGE, "plant"), _os.path.join(_PACKAGE, "controllers")])
 
 #: Command modes of ``combine``.
-MODE_JOINT, MODE_MUSCLE, MODE_OTHER, MODE_OPEN_LOOP = 0, 1, 2, 3
+MODE_JOINT, MODE_MUSCLE, MODE_OTHER, MODE_OPEN_LOOP, MODE_CHANNEL = 0, 1, 2, 3, 4
 
 
 @kernel
@@ -32,7 +32,10 @@ def fes_excitation(mode, cmd, pos, neg):
     """(applied command, FES excitation per muscle) of a controller command.
 
     ``mode`` 0: signed joint commands saturated to [-1, 1], split by the mapping matrices;
-    1: per-muscle excitations saturated to [0, 1]; 2: joint torques (no FES term); 3: open loop.
+    1: per-muscle excitations saturated to [0, 1]; 2: joint torques (no FES term); 3: open loop;
+    4: electrode (channel) commands saturated to [0, 1], the stimulator's input, and as each
+    muscle's FES excitation (a log) the drive its electrodes give it, ``pos @ c`` with ``pos``
+    (muscles, channels) the electrodes' reach.
     """
     nm = pos.shape[0]
     fes = np.zeros(nm)
@@ -47,9 +50,24 @@ def fes_excitation(mode, cmd, pos, neg):
     elif mode == 1:
         applied_cmd = np.minimum(np.maximum(cmd, 0.0), 1.0)
         fes[:] = cmd
+    elif mode == 4:
+        applied_cmd = np.minimum(np.maximum(cmd, 0.0), 1.0)
+        for i in range(nm):
+            acc = 0.0
+            for j in range(applied_cmd.shape[0]):
+                acc += pos[i, j] * applied_cmd[j]
+            fes[i] = acc
     else:
         applied_cmd = cmd.copy()
     return applied_cmd, fes
+
+
+@kernel
+def stimulator_input(mode, cmd, pos, neg):
+    """What the stimulator takes for a controller command: the channel commands (``mode`` 4),
+    otherwise the FES excitation per muscle (``fes_excitation``)."""
+    applied_cmd, fes = fes_excitation(mode, cmd, pos, neg)
+    return applied_cmd if mode == 4 else fes
 
 
 @kernel
@@ -66,7 +84,7 @@ def combine(mode, cmd, pos, neg, passive, vol, requested, applied, cmd_log, fes_
     for row in range(k, stop):
         if mode != 3:
             cmd_log[row, :] = applied_cmd
-        if mode < 2:
+        if mode < 2 or mode == 4:
             fes_log[row, :] = fes
         for i in range(nm):
             x = passive[row, i] + vol[i] if stimulated else passive[row, i] + vol[i] + fes[i]

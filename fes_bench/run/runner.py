@@ -33,8 +33,9 @@ from fes_bench.plant.build import arm_spec, build_engine
 from fes_bench.plant.sensors import AngleSensor
 from fes_bench.run.compiled_loops import compiled_loop
 from fes_bench.run.load import controller_params, protocol_from_tree
-from fes_bench.run.kernels import MODE_JOINT, MODE_MUSCLE, MODE_OPEN_LOOP, MODE_OTHER, combine_advance, fes_excitation
-from fes_bench.stimulation import Stimulator, no_stimulator_arguments
+from fes_bench.run.kernels import (MODE_CHANNEL, MODE_JOINT, MODE_MUSCLE, MODE_OPEN_LOOP, MODE_OTHER, combine_advance,
+                                   stimulator_input)
+from fes_bench.stimulation import Stimulator, electrode_reach, no_stimulator_arguments
 
 #: Controller internals recorded as top-level columns (not under ``controller.<name>``).
 TOP_LEVEL_INTERNALS = ("reference_model.", "prediction.")
@@ -86,15 +87,19 @@ def make_controller(protocol: Protocol, engine: Engine) -> Controller:
     c = protocol.controller
     cls = CONTROLLERS[c.name]
     params = controller_params(protocol, cls)
+    stimulation = protocol.stimulation
+    muscles = engine.muscle_names or tuple(engine.arm.muscle_names)
     if protocol.model.actuation == "torque":
         kind = "joint"
+    elif "channel" in cls.command_kinds and stimulation is not None and not c.mapping:
+        kind = "channel"  # a controller that can command the electrodes does, when there are some
     elif "muscle" in cls.command_kinds and not c.mapping:
         kind = "muscle"
     else:
         kind = "joint"
     context = ControllerContext(
         joints=protocol.controlled_joints,
-        muscles=engine.muscle_names or tuple(engine.arm.muscle_names),
+        muscles=muscles,
         sample_time=1.0 / c.rate_hz,
         command_kind=kind,
         # The controller's own model: Arm26 as published with the protocol's structure (locked
@@ -105,6 +110,8 @@ def make_controller(protocol: Protocol, engine: Engine) -> Controller:
         free_joints=tuple(engine.joint_names),
         locked_joints=MappingProxyType(dict(engine.arm.spec.locked_joints)),
         timestep=engine.timestep,
+        electrodes=() if stimulation is None else tuple(stimulation.channels),
+        electrode_reach=None if stimulation is None else electrode_reach(stimulation, muscles),
     )
     return cls(params, context)
 
@@ -291,6 +298,11 @@ class Simulation:
         self.command_torque = self.open_loop_cmd is None and protocol.model.actuation == "torque"
         joint_to_muscles = ctrl_kind == "joint" and protocol.model.actuation == "muscles"
         self.mode = MODE_JOINT if joint_to_muscles else (MODE_MUSCLE if ctrl_kind == "muscle" else MODE_OTHER)
+        if ctrl_kind == "channel":
+            # the electrodes' commands go to the stimulator; each muscle's FES excitation (a log) is
+            # the drive its electrodes give it
+            self.mode = MODE_CHANNEL
+            self.pos, self.neg = controller.context.electrode_reach.T.copy(), np.zeros((nm, ncmd))
         if self.open_loop_cmd is not None:
             self.mode = MODE_OPEN_LOOP
 
@@ -298,7 +310,7 @@ class Simulation:
         self.stimulator = None
         self.stimulated = np.zeros((0, nm))
         if protocol.stimulation is not None and nm:
-            self.stimulator = Stimulator(protocol.stimulation, muscles, t)
+            self.stimulator = Stimulator(protocol.stimulation, muscles, t, channel_commands=self.mode == MODE_CHANNEL)
             self.stimulated = self.stimulator.activation
 
         self.logs = _Logs(out, self.r, self.cmd_log, self.fes_log, self.vol_log, self.requested, drives.tremor,
@@ -355,7 +367,7 @@ class Simulation:
         else:
             cmd = np.asarray(ctrl.compute(obs, ref), dtype=np.float64)
         if self.stimulator is not None:
-            self.stimulator.advance(k, n, stop, fes_excitation(self.mode, cmd, self.pos, self.neg)[1])
+            self.stimulator.advance(k, n, stop, stimulator_input(self.mode, cmd, self.pos, self.neg))
         ka = self.kargs
         status, steps, index, self.applied_cmd = combine_advance(
             self.mode, cmd, self.pos, self.neg, self.passive, vol, self.requested, self.applied, self.cmd_log,

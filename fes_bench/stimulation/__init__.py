@@ -7,6 +7,6 @@ with the neural one (``fes_bench.plant.engine.total_activation``). Configured by
 ``stimulation`` block (``fes_bench.protocol.stimulation``); described in ``docs/stimulation.md``.
 """
 
-from fes_bench.stimulation.stimulator import Stimulator, channel_command_matrix, no_stimulator_arguments
+from fes_bench.stimulation.stimulator import Stimulator, channel_command_matrix, electrode_reach, no_stimulator_arguments
 
-__all__ = ["Stimulator", "channel_command_matrix", "no_stimulator_arguments"]
+__all__ = ["Stimulator", "channel_command_matrix", "electrode_reach", "no_stimulator_arguments"]

@@ -4,7 +4,8 @@ Per controller period ``[t_k, t_k+n)`` (``Stimulator.advance``):
 
 1. Channel commands: each channel's command is the weighted mean of the FES excitations the
    controller asks of the muscles it reaches, ``c_ch = sum_m w_ch,m u_m / sum_m w_ch,m`` (a
-   controller commanding every muscle of an electrode alike gets exactly its command).
+   controller commanding every muscle of an electrode alike gets exactly its command). A
+   controller of command kind ``"channel"`` gives the channel commands themselves.
 2. Pulse values, updated once per pulse: a pulse sent at ``t_i = i / f`` carries the value of the
    command at ``t_i``: ``inverse_recruitment`` maps ``c`` (a fraction of the fused tetanic force)
    through the inverse of the model's steady recruitment curve at ``f``, otherwise linearly
@@ -41,19 +42,24 @@ TO_MODEL_UNITS = {"pulse_width_us": 1e-6, "current_ma": 1.0, None: 1.0}
 INVERSE_TABLE_POINTS = 1001
 
 
+def electrode_reach(config: StimulationConfig, muscles: Sequence[str]) -> np.ndarray:
+    """(channels, muscles) fraction of each muscle's motor units an electrode reaches (its weight
+    in the ``channels`` block; 0 where it reaches none)."""
+    index = {m: i for i, m in enumerate(muscles)}
+    out = np.zeros((len(config.channels), len(muscles)))
+    for k, channel in enumerate(config.channels.values()):
+        for m, w in channel.muscles.items():
+            if m in index:
+                out[k, index[m]] = w
+    return out
+
+
 def channel_command_matrix(config: StimulationConfig, muscles: Sequence[str]) -> np.ndarray:
     """(channels, muscles) matrix ``C`` with ``c = C @ u``: each row the channel's weights over the
     muscles it reaches, normalised to sum 1."""
-    names = list(config.channels)
-    out = np.zeros((len(names), len(muscles)))
-    for k, name in enumerate(names):
-        for m, w in config.channels[name].muscles.items():
-            if m in muscles:
-                out[k, list(muscles).index(m)] = w
-        total = out[k].sum()
-        if total > 0:
-            out[k] /= total
-    return out
+    out = electrode_reach(config, muscles)
+    total = out.sum(axis=1, keepdims=True)
+    return np.divide(out, total, out=np.zeros_like(out), where=total > 0)
 
 
 class Stimulator:
@@ -63,9 +69,13 @@ class Stimulator:
         config: the resolved ``stimulation`` block (every model parameter listed).
         muscles: the engine's muscle names, in order.
         times: the run's physics-step times (s), shape (N + 1,).
+        channel_commands: the controller commands the channels themselves (command kind
+            ``"channel"``): ``advance`` then takes one command per channel, and step 1 is the
+            identity; otherwise one FES excitation per muscle, mixed as step 1 says.
     """
 
-    def __init__(self, config: StimulationConfig, muscles: Sequence[str], times: np.ndarray):
+    def __init__(self, config: StimulationConfig, muscles: Sequence[str], times: np.ndarray, *,
+                 channel_commands: bool = False):
         self.config = config
         self.muscles = tuple(muscles)
         self.times = times
@@ -84,7 +94,8 @@ class Stimulator:
         self.reached = weight_sum > 0
         self.fatigue_mix = np.divide(self.mix, weight_sum[:, None], out=np.zeros_like(self.mix),
                                      where=weight_sum[:, None] > 0)
-        self.command = channel_command_matrix(config, self.muscles)
+        self.command = (np.eye(len(self.channels)) if channel_commands
+                        else channel_command_matrix(config, self.muscles))
         self.state = self.model.initial_state(npairs)
         self.packed = np.array(self.model.params.packed)  # writable: one array type for every caller
         rows = self.model.state_rows
@@ -126,13 +137,14 @@ class Stimulator:
     # ------------------------------------------------------------------ per period
     def channel_values(self, fes: np.ndarray) -> np.ndarray:
         """Pulse value per channel (the protocol's unit; 0 = no pulse) for FES excitations ``fes``
-        (muscles,) in [0, 1]."""
+        (muscles,) in [0, 1] (channel commands (channels,) with ``channel_commands``)."""
         grid, values = self._inverse
         return kernel.channel_values(np.asarray(fes, float), self.command, grid, values, self.inverse_table is not None,
                                      self.quantity is not None, self.threshold, self.value_max, self.resolution)
 
     def advance(self, k: int, n: int, stop: int, fes: np.ndarray) -> None:
-        """Period from step ``k`` over ``n`` steps with FES excitations ``fes`` (muscles,): fills
+        """Period from step ``k`` over ``n`` steps with FES excitations ``fes`` (muscles,; the
+        channel commands (channels,) with ``channel_commands``): fills
         rows ``k:stop`` of the logs (``stop`` is ``k + n``, or ``k + n + 1`` for the last period).
         One compiled call (``fes_bench.stimulation.kernel.stimulator_period``)."""
         self.ensure_capacity(self.times[k + n] - self.times[k])
