@@ -89,5 +89,40 @@ controller:
       - [-118.5, -118.5, -296.7, -296.7]
       - [-165.3, -165.3, -347.9, -347.9]
       - [-199.1, -199.1, -389.2, -389.2]
+variants:
+  none:
+    controller: {name: none}
+  # The same canceller with one cancelling phasor per joint (no line), its 2x2 path identified on
+  # this protocol with joint probes (tools/identify_arm_path.py --variant joints): through these
+  # electrodes half of its torque directions need several times the effort of the line's
+  # (docs/arm_canceller.md, "Through the stimulator").
+  joints:
+    controller:
+      name: arm_canceller
+      rate_hz: 1000.0
+      params:
+        frequency_weights: [0.0, 1.0]
+        posture_kp: [0.0]
+        posture_ki: [0.0]
+        held_activation: [0.066, 0.697, 0.684, 0.745, 0.066, 0.066]
+        path_frequency_hz: [3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0, 12.0]
+        path_gain:
+          - [0.0096854, 0.0036683, 0.0042661, 0.0032707]
+          - [0.0030934, 0.0014354, 0.0036344, 0.0023365]
+          - [0.0013072, 0.0006765, 0.0024136, 0.0014879]
+          - [0.00035921, 0.00033709, 0.0018541, 0.00098085]
+          - [0.00010065, 0.00019737, 0.0014097, 0.00072379]
+          - [3.8008e-05, 0.00018891, 0.001331, 0.00067522]
+          - [4.9457e-05, 0.00019674, 0.0010802, 0.00077865]
+          - [0.00014946, 9.1916e-05, 0.0005584, 0.0003759]
+        path_phase_deg:
+          - [-263.1, -91.5, -341.7, -183.9]
+          - [-303.6, -122.8, -353.5, -222.4]
+          - [-328.7, -138.8, -378.6, -243.4]
+          - [-352.6, -145.9, -391.7, -257.6]
+          - [-392.2, -154.9, -406.3, -274.7]
+          - [-480.0, -163.3, -449.9, -301.9]
+          - [-518.7, -182.9, -479.2, -352.1]
+          - [-483.6, -216.2, -556.3, -403.5]
 outputs:
   folder: runs/tremor_postural_arm26_stim

@@ -11,13 +11,19 @@ canceller's current phasors ``C``, so convergence is tested apart from the arm.
 from __future__ import annotations
 
 import cmath
+import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fes_bench.controllers.arm_canceller import (ArmCancellerDesign, ArmCancellerParams, arm_canceller_step,
                                                  initial_state, path_matrix)
+from fes_bench.plant.build import build_engine
+from fes_bench.run.load import load_protocol
+from fes_bench.run.runner import make_controller
+from fes_bench.stimulation import electrode_reach
 
 DT = 0.001
 R = (math.radians(10.0), math.radians(90.0))
@@ -38,6 +44,9 @@ ZERO = (0.0, 0.0)
     ({"path_phase_deg": ((0.0,) * 4,) * 3}, "path_phase_deg"),
     ({"path_frequency_hz": (3.0, 2.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0)}, "path_frequency_hz"),
     ({"regularization": -1.0}, "regularization"),
+    ({"held_activation": (0.1, 0.2)}, "held_activation"),
+    ({"held_activation": (0.0, 0.0, 0.0, 1.0, 0.0, 0.0)}, "held_activation"),
+    ({"cancel_direction_deg": float("inf")}, "cancel_direction_deg"),
 ])
 def test_bad_parameters_are_named(change: dict, key: str) -> None:
     problems = ArmCancellerParams(**change).problems(2, DT)
@@ -50,6 +59,11 @@ def test_defaults_are_valid_for_one_and_two_joints() -> None:
     assert ArmCancellerParams().problems(2, DT) == []
     one = ArmCancellerParams(path_gain=((0.004,),) * 8, path_phase_deg=((-130.0,),) * 8)
     assert one.problems(1, DT) == []
+
+
+def test_a_cancelling_line_needs_two_joints() -> None:
+    one = ArmCancellerParams(path_gain=((0.004,),) * 8, path_phase_deg=((-130.0,),) * 8, cancel_direction_deg=72.0)
+    assert "cancel_direction_deg" in [k for k, _ in one.problems(1, DT)]
 
 
 def test_path_matrix_reads_the_table() -> None:
@@ -156,3 +170,79 @@ def test_posture_hold_pushes_back_towards_the_reference() -> None:
     assert np.all(torques[100] > 0) and np.all(torques[5000] > torques[100])
     # kp e + the saturated integral
     np.testing.assert_allclose(torques[-1], [p.posture_kp[0] * sag + p.posture_torque_max[0]] * 2, rtol=1e-3)
+
+
+def test_the_cancelling_line_holds_and_reaches_its_optimum() -> None:
+    """Restricted to the line ``d`` (``cancel_direction_deg``), with the rank-one path ``S_d d^T``
+    of the plant along it (what ``identify_arm_path.py --direction-deg`` measures): the phasors
+    stay on the line at every sample (to rounding), and the residual converges to the best a
+    torque on the line can do, ``D - S_d (S_d^H D) / |S_d|^2`` (within 2 % of its norm after 3 s;
+    adaptation_time 0.25 s). With the full 2x2 path instead, whose updates leave the line, the
+    projection still holds the phasors on it."""
+    theta = 72.0
+    d_line = np.array([math.cos(math.radians(theta)), math.sin(math.radians(theta))])
+    full = ArmCancellerDesign.from_params(ArmCancellerParams(start_time=0.0, initial_frequency_hz=5.0), DT, 2)
+    g = np.array(full.path(2 * math.pi * 5.0)[0]).reshape(2, 2)  # the plant (band-pass included)
+    h = g[0, 0] / path_matrix(ArmCancellerParams(), 5.0, 2)[0, 0]  # the band-pass's response at 5 Hz
+    s_d = g @ d_line / h  # the plant along the line, as the table stores it (before the band-pass)
+    rank_one = np.outer(s_d, d_line)
+    p = ArmCancellerParams(start_time=0.0, initial_frequency_hz=5.0, frequency_time=1e9, cancel_direction_deg=theta,
+                           path_frequency_hz=(4.0, 6.0),
+                           path_gain=(tuple(np.abs(rank_one).ravel()),) * 2,
+                           path_phase_deg=(tuple(np.degrees(np.angle(rank_one)).ravel()),) * 2)
+    d = ArmCancellerDesign.from_params(p, DT, 2)
+    tremor = np.array([0.0017 * cmath.exp(0.4j), 0.017 * cmath.exp(-1.1j)])
+    st = initial_state(d, R)
+    normal = np.array([-d_line[1], d_line[0]])
+    for k in range(3000):
+        residual = tremor + g @ np.array(st.c)
+        rot = cmath.exp(1j * st.phase)
+        y = tuple(R[i] + (residual[i] * rot).real for i in range(2))
+        st, _ = arm_canceller_step(d, st, y=y, r=R, rdot=ZERO, t=k * DT)
+        c = np.array(st.c)
+        assert abs(normal @ c) <= 1e-12 * (1.0 + np.abs(c).max()), (k, c)
+    final = tremor + g @ np.array(st.c)
+    sd = g @ d_line
+    best = tremor - sd * (np.vdot(sd, tremor) / np.vdot(sd, sd))
+    assert np.linalg.norm(final - best) < 0.02 * np.linalg.norm(tremor), (final, best)
+    assert np.linalg.norm(final) < 0.5 * np.linalg.norm(tremor)  # the line cancels most of this tremor
+    projected = ArmCancellerDesign.from_params(
+        ArmCancellerParams(start_time=0.0, initial_frequency_hz=5.0, frequency_time=1e9, cancel_direction_deg=theta),
+        DT, 2)
+    free = ArmCancellerDesign.from_params(ArmCancellerParams(start_time=0.0, initial_frequency_hz=5.0,
+                                                             frequency_time=1e9), DT, 2)
+    for design, on_line in ((projected, True), (free, False)):
+        st = initial_state(design, R)
+        off = 0.0
+        for k in range(1000):
+            residual = tremor + g @ np.array(st.c)
+            rot = cmath.exp(1j * st.phase)
+            y = tuple(R[i] + (residual[i] * rot).real for i in range(2))
+            st, _ = arm_canceller_step(design, st, y=y, r=R, rdot=ZERO, t=k * DT)
+            c = np.array(st.c)
+            off = max(off, abs(normal @ c) / (1e-30 + np.abs(c).max()))
+        assert (off <= 1e-12) if on_line else (off > 0.1), (on_line, off)
+
+
+def test_electrode_space_torque_matrix() -> None:
+    """Commanding electrodes, the distribution's matrix is ``A diag(1 - a_n) R^T``: each electrode
+    the torques of the muscles it reaches, scaled by the headroom the patient's own activation
+    leaves them (``a = 1 - (1 - a_n)(1 - a_s)``, docs/stimulation.md). Reference: the same
+    controller without a stimulator (``A``, one excitation per muscle) and the protocol's reach."""
+    path = Path(__file__).resolve().parents[3] / "protocols" / "tremor_postural_arm26_stim.yaml"
+    protocol = load_protocol(path, ["simulation.duration=0.01"])
+    engine, _ = build_engine(protocol)
+    by_electrode = make_controller(protocol, engine)
+    by_muscle = make_controller(dataclasses.replace(protocol, stimulation=None), engine)
+    assert by_electrode.context.command_kind == "channel" and by_muscle.context.command_kind == "muscle"
+    held = dict(zip(("TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA"),
+                    by_electrode.params.held_activation))
+    headroom = np.array([1.0 - held[m] for m in engine.muscle_names])
+    reach = electrode_reach(protocol.stimulation, engine.muscle_names)
+    for q in ((0.17, 1.57), (0.05, 1.75)):
+        a = by_muscle.torque_matrix(q)
+        np.testing.assert_allclose(by_electrode.torque_matrix(q), (a * headroom) @ reach.T, rtol=1e-12, atol=1e-12)
+    # BIClong (held at 0.745) keeps a quarter of its shoulder flexion on its electrode
+    a = by_electrode.torque_matrix((0.17, 1.57))
+    assert by_electrode.command_names == ("biceps_long", "biceps_short", "triceps_long", "triceps_lateral")
+    assert a.shape == (2, 4) and 0 < a[0, 0] < 0.3 * by_muscle.torque_matrix((0.17, 1.57))[0, 3]

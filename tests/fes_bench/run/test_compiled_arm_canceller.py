@@ -2,7 +2,8 @@
 (``controller_periods`` with ``arm_canceller_kernel``) and the Python loop (``compute`` every
 period, which runs the same kernel) give identical results bit for bit, on both whole-arm
 tremor protocols (a noisy sensor, the voluntary drive with its delayed posture loop; the kinetic
-one's moving reference exercises the reference's rate and the posture grid's interpolation).
+one's moving reference exercises the reference's rate and the posture grid's interpolation) and
+the stimulated one (electrode commands straight to the stimulator, the cancelling line).
 
 A run takes the compiled path when the loop registered for ``arm_canceller_kernel`` is called; it
 is forced onto the Python path by ``ArmCanceller.compiled_step`` returning ``None``.
@@ -31,7 +32,8 @@ def _run(counted_run, name: str, compiled: bool):
     return counted_run(ArmCanceller, arm_canceller_kernel, lambda: run_protocol(protocol, twin=False), compiled)
 
 
-@pytest.mark.parametrize("name", ["tremor_postural_arm26.yaml", "tremor_kinetic_arm26.yaml"])
+@pytest.mark.parametrize("name", ["tremor_postural_arm26.yaml", "tremor_kinetic_arm26.yaml",
+                                  "tremor_postural_arm26_stim.yaml"])
 def test_compiled_loop_is_the_python_loop_bit_for_bit(name: str, counted_run) -> None:
     fast, loops, computes = _run(counted_run, name, compiled=True)
     assert loops >= 1 and computes == 1  # the first period in Python, every later one compiled

@@ -173,3 +173,46 @@ def test_whole_arm_kinetic_bars(arm_kinetic: RunResult) -> None:
         assert tremor[joint]["voluntary_rms_error_deg"] < twin[joint]["voluntary_rms_error_deg"], joint
     for muscle, fes in tremor["fes"].items():
         assert fes["mean_excitation"] <= 0.3, muscle
+
+
+# ---------------------------------------------------------------------------------------------
+# Whole-arm suppression through the stimulator (issue 18's last item; docs/arm_canceller.md,
+# "Through the stimulator"): the arm canceller commands four selective electrodes.
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def arm_stimulated() -> RunResult:
+    return run_protocol(load_protocol(ROOT / "protocols" / "tremor_postural_arm26_stim.yaml"))
+
+
+def test_whole_arm_stimulated_bars(arm_stimulated: RunResult) -> None:
+    """Bar 1 through the stimulator, lowered only where the physics forces it: elbow >= 90 %,
+    shoulder >= 50 %, 12-30 Hz <= 2x the twin's, mean FES <= 0.3 as without a stimulator
+    (measured 93.3 %, 79.9 %, 1.18x / 1.28x, 0.276); the shoulder's mean within 1 deg of the
+    twin's (4.93 against 5.25 deg) instead of the 10 deg posture: the patient holds it with BIClong
+    at 0.75, so its electrode keeps a quarter of its effect, and lifting it cost a mean FES of
+    0.97 (docs)."""
+    tremor = arm_stimulated.metrics["tremor"]
+    twin = arm_stimulated.companions["no_fes"].metrics["tremor"]
+    assert tremor[ELBOW]["reduction_percent"] >= 90.0
+    assert tremor[SHOULDER]["reduction_percent"] >= 50.0
+    for joint in ARM_JOINTS:
+        assert _power_12_30(arm_stimulated, joint, False) <= 2.0 * _power_12_30(arm_stimulated, joint, True), joint
+        assert abs(tremor[joint]["mean_angle_deg"] - twin[joint]["mean_angle_deg"]) <= 1.0, joint
+    for muscle, fes in tremor["fes"].items():
+        assert fes["mean_excitation"] <= 0.3, muscle
+    # every pulse went through the electrodes: the stimulator's channels, not the muscles, were commanded
+    df = arm_stimulated.timeseries
+    assert [c for c in df.columns if c.startswith("command.")] == [
+        f"command.{ch}" for ch in ("biceps_long", "biceps_short", "triceps_long", "triceps_lateral")]
+    assert df["stim.biceps_long.pulse"].sum() > 0 and df["stim.triceps_lateral.pulse"].sum() > 0
+
+
+def test_whole_arm_stimulated_needs_the_cancelling_line(arm_stimulated: RunResult) -> None:
+    """With one phasor per joint (variant ``joints``) the canceller asks the electrodes for torque
+    directions they make only at several times the line's effort: the shoulder ends worse than
+    without FES (measured -466 %, mean FES 0.60) where the line calms it (79.9 %)."""
+    joints = run_protocol(load_protocol(ROOT / "protocols" / "tremor_postural_arm26_stim.yaml", variant="joints"))
+    assert joints.metrics["tremor"][SHOULDER]["reduction_percent"] < 0.0
+    assert arm_stimulated.metrics["tremor"][SHOULDER]["reduction_percent"] > 50.0
