@@ -35,7 +35,7 @@ import fes_bench
 from arm_models.arm26 import ARM26_MUSCLES
 from fes_bench.controllers import CONTROLLERS
 from fes_bench.controllers.arm_canceller import ArmCanceller
-from fes_bench.controllers.torque_distribution import distribute_torque
+from fes_bench.controllers.torque_distribution import least_effort_line
 from fes_bench.plant.build import build_engine
 from fes_bench.run.load import protocol_from_tree
 from fes_bench.run.runner import make_controller
@@ -158,15 +158,8 @@ def torque_cone(path: Path, *, variant: str | None, held: Mapping[str, float] | 
     a = controller.torque_matrix([q0[j] for j in controller.context.joints])
     keep = np.linalg.norm(a, axis=0) > 1e-9 * np.abs(a).max()
     angles = sorted(float(v) for v in np.degrees(np.arctan2(a[1, keep], a[0, keep])) % 360.0)
-    best = (math.inf, math.nan)
-    for theta in range(180):
-        d = np.array([math.cos(math.radians(theta)), math.sin(math.radians(theta))])
-        worst = 0.0
-        for sign in (1.0, -1.0):
-            e, _, residual = distribute_torque(a, sign * d)
-            worst = max(worst, math.inf if residual > 1e-6 else float(np.linalg.norm(e)))
-        best = min(best, (worst, float(theta)))
-    return angles, best[1], best[0]
+    theta, effort = least_effort_line(a)
+    return angles, theta, effort
 
 
 def main(argv: list[str] | None = None) -> int:

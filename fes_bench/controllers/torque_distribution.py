@@ -174,3 +174,28 @@ def distribute_torque(a: np.ndarray, tau: np.ndarray, *, lam0: np.ndarray | None
     e = np.zeros(a.shape[1])
     res = distribute_torque_kernel(a, tau, lam, e, int(max_iterations))
     return e, lam, float(res)
+
+
+def least_effort_line(a: np.ndarray, *, step_deg: float = 1.0, tolerance: float = 1e-6) -> tuple[float, float]:
+    """The torque line along which the commands of ``a`` (2, M) make a sinusoidal torque most
+    cheaply: ``(theta, effort)``, ``theta`` (deg, in [0, 180), ``step_deg`` apart) the line's
+    direction ``d = (cos theta, sin theta)`` in the two joints' torque plane and ``effort`` the
+    command norm per N m its worse direction needs, ``max(|e(d)|, |e(-d)|)`` from
+    ``distribute_torque``. A sinusoidal torque on a line needs both of its directions; a direction
+    the commands cannot make (residual above ``tolerance`` N m per N m) costs infinitely much, so
+    ``effort`` is ``inf`` (and ``theta`` nan) when no line has both: the commands' torques then
+    lie within less than a half-plane. Used to choose ``arm_canceller``'s ``cancel_direction_deg``
+    behind electrodes (``docs/arm_canceller.md``, "Through the stimulator")."""
+    a = np.ascontiguousarray(a, dtype=float)
+    if a.ndim != 2 or a.shape[0] != 2:
+        raise ValueError(f"least_effort_line: A must be (2, M), got {a.shape}")
+    best = (math.inf, math.nan)
+    for theta in np.arange(0.0, 180.0, step_deg):
+        d = np.array([math.cos(math.radians(theta)), math.sin(math.radians(theta))])
+        worst = 0.0
+        for sign in (1.0, -1.0):
+            e, _, residual = distribute_torque(a, sign * d)
+            worst = max(worst, math.inf if residual > tolerance else float(np.linalg.norm(e)))
+        if worst < best[0]:
+            best = (worst, float(theta))
+    return best[1], best[0]

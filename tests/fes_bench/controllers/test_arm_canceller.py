@@ -20,6 +20,7 @@ import pytest
 
 from fes_bench.controllers.arm_canceller import (ArmCancellerDesign, ArmCancellerParams, arm_canceller_step,
                                                  initial_state, path_matrix)
+from fes_bench.controllers.torque_distribution import least_effort_line
 from fes_bench.plant.build import build_engine
 from fes_bench.run.load import load_protocol
 from fes_bench.run.runner import make_controller
@@ -246,3 +247,28 @@ def test_electrode_space_torque_matrix() -> None:
     a = by_electrode.torque_matrix((0.17, 1.57))
     assert by_electrode.command_names == ("biceps_long", "biceps_short", "triceps_long", "triceps_lateral")
     assert a.shape == (2, 4) and 0 < a[0, 0] < 0.3 * by_muscle.torque_matrix((0.17, 1.57))[0, 3]
+
+
+@pytest.mark.parametrize("spill,line", [(0.1, 72.0), (0.2, None), (0.3, None)])
+def test_what_the_electrodes_can_make(spill: float, line: float | None) -> None:
+    """The stimulated protocol's electrodes at its initial posture, the held activations included
+    (docs/arm_canceller.md, "Through the stimulator"): with 10 % spill onto the neighbour head the
+    least-effort cancelling line is 72 deg (the protocol's ``cancel_direction_deg``); from 20 %
+    the electrodes' torques lie within less than a half-plane, and no sinusoidal torque is
+    deliverable in both directions."""
+    path = Path(__file__).resolve().parents[3] / "protocols" / "tremor_postural_arm26_stim.yaml"
+    protocol = load_protocol(path, ["simulation.duration=0.01"])
+    neighbour = {"biceps_long": "BICshort", "biceps_short": "BIClong", "triceps_long": "TRImed",
+                 "triceps_lateral": "TRIlong"}
+    channels = {name: dataclasses.replace(ch, muscles={**ch.muscles, neighbour[name]: spill})
+                for name, ch in protocol.stimulation.channels.items()}
+    protocol = dataclasses.replace(protocol, stimulation=dataclasses.replace(protocol.stimulation, channels=channels))
+    engine, _ = build_engine(protocol)
+    controller = make_controller(protocol, engine)
+    q0 = protocol.model.initial_posture.radians()
+    theta, effort = least_effort_line(controller.torque_matrix([q0[j] for j in controller.context.joints]))
+    if line is None:
+        assert math.isnan(theta) and effort == math.inf
+    else:
+        assert theta == line and 0.05 < effort < 0.2, (theta, effort)
+        assert protocol.controller.params["cancel_direction_deg"] == line

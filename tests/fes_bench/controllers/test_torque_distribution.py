@@ -7,12 +7,15 @@ the elbow, TRIlong extends the shoulder and the elbow, BIClong flexes both).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy import optimize
 
 from arm_models.arm26 import ARM26_MUSCLES, MomentArms, default_spec
-from fes_bench.controllers.torque_distribution import activation_force_gain, distribute_torque, static_torque_matrix
+from fes_bench.controllers.torque_distribution import (activation_force_gain, distribute_torque, least_effort_line,
+                                                      static_torque_matrix)
 from muscles.thelen2003 import Thelen2003Properties
 
 SHOULDER, ELBOW = 0, 1
@@ -89,3 +92,15 @@ def test_zero_torque_and_bad_shapes(torque_matrix: np.ndarray) -> None:
     assert not e.any() and not lam.any() and residual == 0.0
     with pytest.raises(ValueError, match=r"A must be \(J, M\) and tau \(J,\)"):
         distribute_torque(torque_matrix, np.zeros(3))
+
+
+def test_least_effort_line_on_known_matrices() -> None:
+    """Commands making +-2 N m about the first joint and +-1 N m about the second: the cheapest
+    line is the first joint's axis, 0.5 command per N m both ways. Commands whose torques all lie
+    in the upper half-plane make no line in both directions: ``(nan, inf)``."""
+    theta, effort = least_effort_line(np.array([[2.0, 0.0, -2.0, 0.0], [0.0, 1.0, 0.0, -1.0]]))
+    assert theta == 0.0 and effort == pytest.approx(0.5, rel=1e-9)
+    theta, effort = least_effort_line(np.array([[1.0, -1.0, 0.2], [1.0, 1.0, 0.1]]))
+    assert math.isnan(theta) and effort == math.inf
+    with pytest.raises(ValueError, match="least_effort_line"):
+        least_effort_line(np.ones((3, 4)))
