@@ -683,6 +683,13 @@ def arm_canceller_step(design: ArmCancellerDesign, state: ArmCancellerState, *, 
     return ArmCancellerState(z, n), _output(z, n)
 
 
+#: Muscle-space torque matrices on the posture grid, by nominal arm, joints and muscles: they depend
+#: on the nominal model alone, which every run of a study shares (a grid is ~9,000 equilibria,
+#: about 1 s). The oldest of more than ``_MUSCLE_GRIDS_KEPT`` is dropped.
+_MUSCLE_GRIDS: dict[str, np.ndarray] = {}
+_MUSCLE_GRIDS_KEPT = 4
+
+
 @register_controller
 class ArmCanceller(Controller):
     """Joint-space posture hold + MIMO feed-forward tremor canceller, distributed to the muscles
@@ -693,7 +700,8 @@ class ArmCanceller(Controller):
     through ``compiled_step``, by the runner's compiled loop: both paths run the same compiled
     operations, so their results are identical bit for bit. The static torque matrix is
     tabulated at construction on a ``TORQUE_GRID_DEG`` grid over the controlled joints'
-    anatomical ranges and interpolated at the posture (``torque_matrix_kernel``)."""
+    anatomical ranges (once per nominal arm in a process) and interpolated at the posture
+    (``torque_matrix_kernel``)."""
 
     name: ClassVar[str] = "arm_canceller"
     description: ClassVar[str] = (
@@ -739,9 +747,19 @@ class ArmCanceller(Controller):
         for j in context.joints:
             lo, hi = ranges[j]
             axes.append(lo + step * np.arange(max(2, int(math.ceil((hi - lo) / step - 1e-9)) + 1)))
-        values = np.empty(tuple(len(a) for a in axes) + (n, m))
-        for index in np.ndindex(*values.shape[:n]):
-            values[index] = self.torque_matrix([axes[j][i] for j, i in enumerate(index)])
+        key = repr((spec, tuple(context.joints), tuple(context.muscles), sorted(context.locked_joints.items()),
+                    self.TORQUE_GRID_DEG))
+        values = _MUSCLE_GRIDS.get(key)
+        if values is None:
+            values = np.empty(tuple(len(a) for a in axes) + (n, len(context.muscles)))
+            for index in np.ndindex(*values.shape[:n]):
+                values[index] = self._muscle_torque_matrix([axes[j][i] for j, i in enumerate(index)])
+            values.setflags(write=False)
+            while len(_MUSCLE_GRIDS) >= _MUSCLE_GRIDS_KEPT:
+                _MUSCLE_GRIDS.pop(next(iter(_MUSCLE_GRIDS)))
+            _MUSCLE_GRIDS[key] = values
+        if context.command_kind == "channel":
+            values = self._per_electrode(values)
         self._blob = np.concatenate([d.blob, [a[0] for a in axes], [step] * n, values.ravel()])
         self._ints = np.array([n, d.ints[1], m, self._every, 20, d.blob.size, *(len(a) for a in axes)], dtype=np.int64)
         self._blob.setflags(write=False)
@@ -777,17 +795,25 @@ class ArmCanceller(Controller):
         """The static torque matrix ``A`` (J, M) N m per unit activation at the controlled joints'
         angles ``q`` (rad; locked joints at their locked angles), from MuJoCo's moment arms (the
         grid's entries; ``torque_matrix_kernel`` interpolates them). Commanding electrodes
-        (``command_kind`` ``"channel"``), ``A R^T`` (J, electrodes) with ``R`` the electrodes' reach:
+        (``command_kind`` ``"channel"``), ``A diag(1 - a_n) R^T`` (J, electrodes) with ``R`` the
+        electrodes' reach:
         N m per unit channel command (a fraction of the fused tetanic force), so that the
         distribution works in electrode space (an electrode's spill-over onto a muscle of the other
-        joint is in its column)."""
+        joint is in its column), each muscle's share scaled by the headroom ``1 - a_n`` its held
+        activation leaves it (``held_activation``)."""
+        a = self._muscle_torque_matrix(q)
+        return self._per_electrode(a) if self.context.command_kind == "channel" else a
+
+    def _muscle_torque_matrix(self, q: Sequence[float]) -> np.ndarray:
+        """``A`` (J, muscles) at the controlled joints' angles ``q`` (rad)."""
         full = self._q_full.copy()
         full[self._joint_index] = q
         lengths, arms = self._moment_arms.at(full)
-        a = static_torque_matrix(arms[:, self._joint_index], activation_force_gain(self._props, lengths))
-        if self.context.command_kind == "channel":  # per electrode: the torques of the muscles it reaches
-            a = (a * self._headroom) @ self.context.electrode_reach.T
-        return a
+        return static_torque_matrix(arms[:, self._joint_index], activation_force_gain(self._props, lengths))
+
+    def _per_electrode(self, a: np.ndarray) -> np.ndarray:
+        """``A diag(1 - a_n) R^T`` (..., J, electrodes) of muscle-space matrices ``a`` (..., J, muscles)."""
+        return (a * self._headroom) @ self.context.electrode_reach.T
 
     def reset(self, obs: Observation, ref: ReferenceSample) -> None:
         n, m, z = self._n, len(self.command_names), self._z
