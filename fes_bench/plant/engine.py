@@ -32,8 +32,6 @@ from typing import Mapping, Sequence
 import mujoco
 import numba
 import numpy as np
-from numba import types
-from numba.extending import intrinsic
 
 from arm_models.arm26 import CompiledArm
 from muscles import MuscleModel
@@ -42,7 +40,7 @@ from muscles.activation import activation_step
 from muscles.properties import P_MAX_ISOMETRIC_FORCE, P_OPTIMAL_FIBER_LENGTH
 
 from fes_bench.errors import SimulationDiverged
-from fes_bench.plant.mujoco_ffi import mj_step1, mj_step2
+from fes_bench.plant.mujoco_ffi import as_float_pointer, mj_step1, mj_step2
 
 import os as _os
 
@@ -91,17 +89,6 @@ class DivergenceLimits:
     max_force_ratio: float = 20.0
 
 
-@intrinsic
-def _as_float_ptr(typingctx, address):
-    """An int64 address as a ``float64*`` (MjData arrays are mjtNum = double)."""
-    sig = types.CPointer(types.float64)(address)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-    return sig, codegen
-
-
 # Layout of the int64 ``idx`` vector handed to the kernels: a header of sizes, then index lists.
 _H_NJ, _H_NM, _H_NMOT, _H_NQ, _H_NV, _H_NU, _H_NTEN = range(7)
 _H_SIZE = 7
@@ -115,11 +102,11 @@ _A_MODEL, _A_DATA, _A_QPOS, _A_QVEL, _A_CTRL, _A_TEN_LENGTH, _A_TEN_VELOCITY = r
 
 @kernel
 def state_views(addr, idx):
-    qpos = numba.carray(_as_float_ptr(addr[_A_QPOS]), idx[_H_NQ])
-    qvel = numba.carray(_as_float_ptr(addr[_A_QVEL]), idx[_H_NV])
-    ctrl = numba.carray(_as_float_ptr(addr[_A_CTRL]), idx[_H_NU])
-    ten_len = numba.carray(_as_float_ptr(addr[_A_TEN_LENGTH]), idx[_H_NTEN])
-    ten_vel = numba.carray(_as_float_ptr(addr[_A_TEN_VELOCITY]), idx[_H_NTEN])
+    qpos = numba.carray(as_float_pointer(addr[_A_QPOS]), idx[_H_NQ])
+    qvel = numba.carray(as_float_pointer(addr[_A_QVEL]), idx[_H_NV])
+    ctrl = numba.carray(as_float_pointer(addr[_A_CTRL]), idx[_H_NU])
+    ten_len = numba.carray(as_float_pointer(addr[_A_TEN_LENGTH]), idx[_H_NTEN])
+    ten_vel = numba.carray(as_float_pointer(addr[_A_TEN_VELOCITY]), idx[_H_NTEN])
     nj, nm, nmot = idx[_H_NJ], idx[_H_NM], idx[_H_NMOT]
     o = _H_SIZE
     qadr = idx[o:o + nj]

@@ -1,9 +1,10 @@
-"""MuJoCo's C stepping functions, callable from numba-compiled code.
+"""MuJoCo's C functions, callable from numba-compiled code.
 
 The engine's inner loop (rigid body + tendons in MuJoCo, muscle states in ``muscles``) runs
 compiled, with no Python between physics steps. It calls ``mj_step1``/``mj_step2`` of the
 very library the ``mujoco`` package loaded, on the ``MjModel``/``MjData`` addresses the
-bindings expose (``_address``).
+bindings expose (``_address``); ``as_float_pointer`` reads an ``MjData`` array (mjtNum) by
+its address (``numba.carray(as_float_pointer(address), n)``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import sys
 import llvmlite.binding as llvm
 import mujoco
 from numba import types
+from numba.extending import intrinsic
 
 
 def _library_path() -> str:
@@ -42,5 +44,19 @@ mj_step1 = types.ExternalFunction("mj_step1", types.void(types.intp, types.intp)
 mj_step2 = types.ExternalFunction("mj_step2", types.void(types.intp, types.intp))
 #: mj_kinematics(const mjModel*, mjData*): body, site and geom poses from qpos.
 mj_kinematics = types.ExternalFunction("mj_kinematics", types.void(types.intp, types.intp))
-#: mj_tendon(const mjModel*, mjData*): tendon lengths, paths and wrap points (after kinematics).
+#: mj_comPos(const mjModel*, mjData*): centre-of-mass frames and DOF motion axes (the Jacobians' input).
+mj_comPos = types.ExternalFunction("mj_comPos", types.void(types.intp, types.intp))
+#: mj_tendon(const mjModel*, mjData*): tendon lengths, paths and wrap points (after kinematics),
+#: and the tendon Jacobian ``ten_J`` (after ``mj_comPos``).
 mj_tendon = types.ExternalFunction("mj_tendon", types.void(types.intp, types.intp))
+
+
+@intrinsic
+def as_float_pointer(typingctx, address):
+    """An int64 address as a ``float64*`` (MjData arrays are mjtNum = double)."""
+    sig = types.CPointer(types.float64)(address)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+    return sig, codegen
