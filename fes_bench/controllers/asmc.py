@@ -67,8 +67,12 @@ Controllers (registered on import):
   controller's own nominal Thelen muscles. Observes the full state. When the GRG reports
   the moments infeasible the adaptive gains are held for that sample (anti-windup, not in
   the text: k_hat would otherwise grow on an error the muscles cannot remove). One sample
-  runs as a single compiled call (``chain_kernel``) of the same kernels as ``asmc_step``,
-  ``ForceDistribution.solve`` and ``BacksteppingLaw.step``.
+  runs as a single compiled call (``chain_period`` around ``chain_kernel``) of the same kernels
+  as ``asmc_step``, ``ForceDistribution.solve`` and ``BacksteppingLaw.step``, over a state
+  vector. ``compute`` calls it with the nominal geometry from ``MomentArms.at``; through
+  ``compiled_step`` the runner's compiled loop calls ``asmc_chain_kernel``, which evaluates the
+  same geometry with MuJoCo's C functions (``fes_bench.plant.moment_arms``) and then
+  ``chain_period``: the two paths give identical results bit for bit.
 
 Both controllers also drive an arm with one of the two joints locked
 (``context.locked_joints``, e.g. the shoulder of the elbow protocols): the ASMC then
@@ -86,6 +90,7 @@ from typing import Any, Callable, ClassVar, Literal, Mapping, Sequence, Union
 import numpy as np
 from numpy.typing import ArrayLike
 
+from arm_models.arm26 import MomentArms
 from muscles import Thelen2003Properties
 from muscles.jit import kernel
 
@@ -98,15 +103,18 @@ from fes_bench.controllers.backstepping import (
 )
 from fes_bench.controllers.base import (
     OBSERVES_FULL_STATE,
+    CompiledStep,
     Controller,
     ControllerContext,
     Observation,
     ReferenceSample,
+    full_state_layout,
     register_controller,
 )
 from fes_bench.controllers.grg import DIRECTIONS, STATUS_INFEASIBLE, STATUS_NAMES, ForceDistribution, grg_kernel, solve_small
 from fes_bench.protocol.schema import to_plain
 from fes_bench.controllers.two_link import TABLE_2_1_NOMINAL, TABLE_2_1_PHYSICAL, TwoLinkParameters, _reduced_drift_and_gain
+from fes_bench.plant.moment_arms import moment_arm_arguments, moment_arms_kernel
 
 DEG = math.pi / 180.0
 #: Where the chain's nominal muscles take their fiber lengths from: the measured fiber
@@ -523,6 +531,128 @@ def chain_kernel(
         record[o + n_m + i] = bs_out[i, 1]
         record[o + 2 * n_m + i] = bs_out[i, 2]
     return u, s, k_new, big_new, d_new, u_next, fallback, status, forces, iterations
+
+
+# --------------------------------------------------------------------------- the chain's period
+# ``AsmcController``'s ``ints``: a header of sizes and flags, the state vector's and the constants'
+# part offsets, the controlled joints' indices, then the nominal geometry's arguments
+# (``moment_arm_arguments``; none when the moment arms are a Python callable).
+# Header: n controlled model joints, M muscles, the muscle parameters' columns, the lengths of
+# Observation.q and .q_all, then flags and the GRG's integer settings.
+(_I_N, _I_M, _I_NPARAM, _I_NY, _I_NJ, _I_IDENTITY, _I_DEAD_ZONE, _I_ISOMETRIC, _I_MAX_ITERATIONS, _I_DIRECTION,
+ _I_ANTI_WINDUP, _I_FROM_FORCE) = range(12)
+#: The state vector's parts, in order: k_hat (n), K_hat (n x n), u_prev (n), d_hat (n), the previous
+#: desired forces (M), desired activations (M), started (1), the record (``internal_names``), the
+#: command (M).
+_Z_K, _Z_BIG_K, _Z_U_PREV, _Z_D_HAT, _Z_F_PREV, _Z_A_D, _Z_STARTED, _Z_RECORD, _Z_COMMAND = range(9)
+#: The constants' parts, in order: the nominal arm (``TwoLinkParameters.packed``), the gains
+#: (``AsmcGains.packed``, n x 10), K_hat's bounds (n x n each), the nominal muscles' parameters
+#: (M x P), the GRG's force bounds (M each) and weights (M x M each), the backstepping gains (M x 4),
+#: the locked posture (2, model order), then force tolerance, cross coupling and dt.
+(_B_ARM, _B_GAINS, _B_BIG_K_MIN, _B_BIG_K_MAX, _B_PARAMS, _B_F_MIN, _B_F_MAX, _B_W1, _B_W2, _B_BS, _B_Q_LOCKED,
+ _B_SCALARS) = range(12)
+_I_Z = 12  # 10 entries: each part's start, then the end
+_I_B = _I_Z + 10  # 13 entries
+_I_INDEX = _I_B + 13  # the controlled joints' model indices, Observation.q_all indices, reference indices (n each)
+
+
+def _packed(parts: Sequence[ArrayLike]) -> tuple[np.ndarray, np.ndarray]:
+    """The parts flattened (C order) end to end, and their starts with the end (int64)."""
+    flat = [np.ravel(np.asarray(a, dtype=np.float64)) for a in parts]
+    return np.concatenate(flat), np.cumsum([0] + [a.size for a in flat]).astype(np.int64)
+
+
+@kernel
+def chain_period(
+    z: np.ndarray, q: np.ndarray, qd: np.ndarray, lmt: np.ndarray, arms: np.ndarray, lf: np.ndarray,
+    act: np.ndarray, force: np.ndarray, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray, ints: np.ndarray,
+    blob: np.ndarray, acc: np.ndarray,
+) -> None:
+    """One sample of ``AsmcController`` on its state vector ``z`` (advanced in place).
+
+    ``q``, ``qd`` (2,) rad, rad/s: both model joints (a locked one at its angle, speed 0);
+    ``lmt`` (M,) m, ``arms`` (M, 2) m the nominal geometry there; ``lf`` (M,) m, ``act`` (M,),
+    ``force`` (M,) N the measured fiber lengths, activations and tendon forces; ``r``, ``rd``,
+    ``rdd`` (n,) the controlled joints' reference in model order. The fiber state (measured, or
+    ``fiber_length_from_force``), then ``chain_kernel``; ``acc`` counts the GRG's iterations (sum,
+    max) and its statuses (``STATUS_NAMES`` order from ``acc[2]``).
+    """
+    n, m, p = ints[_I_N], ints[_I_M], ints[_I_NPARAM]
+    zo = ints[_I_Z:_I_Z + 10]
+    bo = ints[_I_B:_I_B + 13]
+    free = ints[_I_INDEX:_I_INDEX + n]
+    params = blob[bo[_B_PARAMS]:bo[_B_PARAMS + 1]].reshape((m, p))
+    fiber = lf
+    if ints[_I_FROM_FORCE] != 0:
+        fiber = np.empty(m)
+        fiber_length_from_force(params, force, lmt, lf, fiber)
+    sc = bo[_B_SCALARS]
+    bs_out = np.empty((m, 6))
+    flags = np.empty(m, dtype=np.int64)
+    u, s, k_new, big_new, d_new, u_next, fallback, status, forces, iterations = chain_kernel(
+        blob[bo[_B_ARM]:bo[_B_ARM + 1]], q, qd, free, r, rd, rdd, blob[bo[_B_GAINS]:bo[_B_GAINS + 1]].reshape((n, 10)),
+        blob[bo[_B_BIG_K_MIN]:bo[_B_BIG_K_MIN + 1]].reshape((n, n)),
+        blob[bo[_B_BIG_K_MAX]:bo[_B_BIG_K_MAX + 1]].reshape((n, n)), ints[_I_DEAD_ZONE] != 0,
+        z[zo[_Z_K]:zo[_Z_K + 1]], z[zo[_Z_BIG_K]:zo[_Z_BIG_K + 1]].reshape((n, n)),
+        z[zo[_Z_U_PREV]:zo[_Z_U_PREV + 1]], z[zo[_Z_D_HAT]:zo[_Z_D_HAT + 1]], arms, lmt, fiber, act, params,
+        blob[bo[_B_F_MIN]:bo[_B_F_MIN + 1]], blob[bo[_B_F_MAX]:bo[_B_F_MAX + 1]], ints[_I_ISOMETRIC] != 0,
+        blob[bo[_B_W1]:bo[_B_W1 + 1]].reshape((m, m)), blob[bo[_B_W2]:bo[_B_W2 + 1]].reshape((m, m)), blob[sc],
+        ints[_I_MAX_ITERATIONS], ints[_I_DIRECTION], z[zo[_Z_F_PREV]:zo[_Z_F_PREV + 1]],
+        blob[bo[_B_BS]:bo[_B_BS + 1]].reshape((m, 4)), blob[sc + 1], z[zo[_Z_A_D]:zo[_Z_A_D + 1]],
+        z[zo[_Z_STARTED]] != 0.0, ints[_I_ANTI_WINDUP] != 0, blob[sc + 2], bs_out, flags,
+        z[zo[_Z_RECORD]:zo[_Z_RECORD + 1]],
+    )
+    for j in range(n):
+        z[zo[_Z_K] + j] = k_new[j]
+        z[zo[_Z_U_PREV] + j] = u_next[j]
+        z[zo[_Z_D_HAT] + j] = d_new[j]
+        for k in range(n):
+            z[zo[_Z_BIG_K] + j * n + k] = big_new[j, k]
+    for i in range(m):
+        z[zo[_Z_F_PREV] + i] = forces[i]
+        z[zo[_Z_A_D] + i] = bs_out[i, 1]
+        z[zo[_Z_COMMAND] + i] = bs_out[i, 0]
+    z[zo[_Z_STARTED]] = 1.0
+    acc[0] += iterations
+    acc[1] = max(acc[1], iterations)
+    acc[2 + status] += 1.0
+
+
+@kernel
+def asmc_chain_kernel(z: np.ndarray, y: np.ndarray, applied: np.ndarray, ref: np.ndarray, integrate: bool,
+                      ints: np.ndarray, blob: np.ndarray, acc: np.ndarray) -> None:
+    """One controller period (``CompiledStep``'s signature, full-state ``y`` and ``ref``;
+    ``applied`` and ``integrate`` unused): both model joints' state from ``q_all``, ``qdot_all``
+    (``_TwoLinkAsmc._state``), the nominal geometry there (``moment_arms_kernel``), the reference
+    in model order, then ``chain_period``."""
+    n, m, ny, nj = ints[_I_N], ints[_I_M], ints[_I_NY], ints[_I_NJ]
+    layout = full_state_layout(ny, nj, m)
+    o_q, o_qd, o_act, o_lf, o_force = layout[1], layout[2], layout[3], layout[4], layout[5]
+    bo = ints[_I_B:_I_B + 13]
+    free = ints[_I_INDEX:_I_INDEX + n]
+    state_index = ints[_I_INDEX + n:_I_INDEX + 2 * n]
+    ref_index = ints[_I_INDEX + 2 * n:_I_INDEX + 3 * n]
+    if ints[_I_IDENTITY] != 0:
+        q = y[o_q:o_q + 2].copy()
+        qd = y[o_qd:o_qd + 2].copy()
+    else:
+        q = blob[bo[_B_Q_LOCKED]:bo[_B_Q_LOCKED + 1]].copy()
+        qd = np.zeros(2)
+        for j in range(n):
+            q[free[j]] = y[o_q + state_index[j]]
+            qd[free[j]] = y[o_qd + state_index[j]]
+    lmt = np.empty(m)
+    arms = np.empty((m, 2))
+    moment_arms_kernel(ints[_I_INDEX + 3 * n:], q, lmt, arms)
+    r = np.empty(n)
+    rd = np.empty(n)
+    rdd = np.empty(n)
+    for j in range(n):
+        r[j] = ref[ref_index[j]]
+        rd[j] = ref[ny + ref_index[j]]
+        rdd[j] = ref[2 * ny + ref_index[j]]
+    chain_period(z, q, qd, lmt, arms, y[o_lf:o_lf + m].copy(), y[o_act:o_act + m].copy(),
+                 y[o_force:o_force + m].copy(), r, rd, rdd, ints, blob, acc)
 
 
 # --------------------------------------------------------------------------- wrappers
@@ -974,24 +1104,66 @@ class AsmcController(_TwoLinkAsmc):
         self._n_muscles = n
         self.bs_state = self.law.initial_state()
         self.f_prev = np.zeros(n)
-        self._grg_iterations: list[int] = []
-        self._grg_status = np.zeros(len(STATUS_NAMES), dtype=np.int64)
-        self._bs_gains = np.ascontiguousarray(np.column_stack([
-            self.law.fiber_length_gain, self.law.fiber_length_boundary, self.law.activation_gain,
-            self.law.activation_boundary,
-        ]))
-        self._last_status = -1
-        self._last_bs = None
-        # the compiled step's constant arguments, gathered once (a 1 kHz loop pays per lookup)
-        dist, law, gains = self.distribution, self.law, self.gains
-        self._arm_packed = self.arm.packed
-        self._gain_args = (gains.packed, gains.big_k_min, gains.big_k_max, gains.dead_zone)
-        self._grg_args = (law.muscles.params, dist.f_min, dist.f_max, self._isometric_bounds, dist.w1, dist.w2,
-                          dist.force_tolerance, dist.max_iterations, DIRECTIONS[dist.direction])
-        self._bs_args = (self._bs_gains, law.cross_coupling)
-        self._ref_identity = bool(np.array_equal(self._ref_index, np.arange(len(context.joints))))
-        self._flags = np.empty(n, dtype=np.int64)
-        self._record = np.full(len(self.internal_names()), np.nan)
+        self._setup_state_vector(context)
+
+    def _setup_state_vector(self, context: ControllerContext) -> None:
+        """The state vector ``_z`` (parts ``_Z_*``), the constants ``_ints``, ``_blob`` and the GRG's
+        counters ``_acc`` of ``chain_period`` (read-only constants, as the other compiled
+        controllers': the compiled loop then compiles once for all of them)."""
+        nj, m = len(self.model_joints), self._n_muscles
+        n_record = len(self.internal_names())
+        self._z, z_offsets = _packed([np.zeros(nj), np.zeros((nj, nj)), np.zeros(nj), np.zeros(nj), np.zeros(m),
+                                      np.zeros(m), np.zeros(1), np.full(n_record, np.nan), np.zeros(m)])
+        self._zo = z_offsets
+        law, dist, gains = self.law, self.distribution, self.gains
+        bs_gains = np.column_stack([law.fiber_length_gain, law.fiber_length_boundary, law.activation_gain,
+                                    law.activation_boundary])
+        self._blob, b_offsets = _packed([
+            self.arm.packed, gains.packed, gains.big_k_min, gains.big_k_max, law.muscles.params, dist.f_min,
+            dist.f_max, dist.w1, dist.w2, bs_gains, self._q_locked,
+            [dist.force_tolerance, law.cross_coupling, self.dt],
+        ])
+        # the nominal geometry's compiled twin, when the moment arms are a MomentArms' own
+        geometry = getattr(self.moment_arms, "__self__", None)
+        self._geometry = (geometry if isinstance(geometry, MomentArms)
+                          and getattr(self.moment_arms, "__func__", None) is MomentArms.at else None)
+        header = [nj, m, law.muscles.params.shape[1], len(context.joints), len(self.free_joints),
+                  self._state_identity, gains.dead_zone, self._isometric_bounds, dist.max_iterations,
+                  DIRECTIONS[dist.direction], self._anti_windup, self._fiber_state == "tendon_force"]
+        self._ints = np.concatenate([
+            np.array(header, dtype=np.int64), z_offsets, b_offsets,
+            np.asarray(self._free_model, dtype=np.int64), np.asarray(self._state_index, dtype=np.int64),
+            np.asarray(self._ref_index, dtype=np.int64),
+            moment_arm_arguments(self._geometry) if self._geometry is not None else np.zeros(0, dtype=np.int64),
+        ])
+        self._blob.setflags(write=False)
+        self._ints.setflags(write=False)
+        self._acc = np.zeros(2 + len(STATUS_NAMES))  # GRG iterations' sum and max, count per status
+        self._internal_index = np.arange(z_offsets[_Z_RECORD], z_offsets[_Z_RECORD + 1], dtype=np.int64)
+        self._command_index = np.arange(z_offsets[_Z_COMMAND], z_offsets[_Z_COMMAND + 1], dtype=np.int64)
+
+    def _part(self, which: int) -> np.ndarray:
+        """Part ``which`` (``_Z_*``) of the state vector (a view)."""
+        return self._z[self._zo[which]:self._zo[which + 1]]
+
+    def _store(self) -> None:
+        """The Python-side state (``asmc_state``, ``bs_state``, ``f_prev``) into the state vector."""
+        st, bs = self.asmc_state, self.bs_state
+        for which, value in ((_Z_K, st.k_hat), (_Z_BIG_K, st.big_k_hat), (_Z_U_PREV, st.u_prev), (_Z_D_HAT, st.d_hat),
+                             (_Z_F_PREV, self.f_prev), (_Z_A_D, bs.a_d), (_Z_STARTED, float(bs.started))):
+            self._part(which)[:] = np.ravel(value)
+
+    def _load(self) -> None:
+        """The Python-side state from the state vector, after a sample (``compute`` or the
+        compiled loop's ``finish``)."""
+        nj = len(self.model_joints)
+        self.asmc_state = AsmcState(self._part(_Z_K).copy(), self._part(_Z_BIG_K).reshape(nj, nj).copy(),
+                                    self._part(_Z_U_PREV).copy(), self._part(_Z_D_HAT).copy())
+        record = self._part(_Z_RECORD)  # s, tau, k_hat, K_hat, d_hat, fallback, GRG iterations and status, ...
+        o = 4 * nj + nj * nj
+        self._last = AsmcOutput(record[nj:2 * nj].copy(), record[:nj].copy(), self.asmc_state, bool(record[o]))
+        self.f_prev = self._part(_Z_F_PREV).copy()
+        self.bs_state = BacksteppingState(self.f_prev.copy(), self._part(_Z_A_D).copy(), bool(self._part(_Z_STARTED)[0]))
 
     def _moment_arm_function(self, context: ControllerContext) -> MomentArmFunction:
         fn = context.extras.get("moment_arms")
@@ -999,13 +1171,6 @@ class AsmcController(_TwoLinkAsmc):
             if not callable(fn):
                 raise ValueError("controller 'asmc': context.extras['moment_arms'] must be callable q_all -> (lengths, arms)")
             return fn
-        try:
-            from arm_models.arm26 import MomentArms  # type: ignore[import-not-found]
-        except ImportError:
-            raise ValueError(
-                "controller 'asmc': no moment arms; pass context.extras['moment_arms'] "
-                "(arm_models.arm26.MomentArms is not available)"
-            ) from None
         return MomentArms(context.nominal).at
 
     def reset(self, obs: Observation, ref: ReferenceSample) -> None:
@@ -1013,47 +1178,34 @@ class AsmcController(_TwoLinkAsmc):
         self.bs_state = self.law.initial_state()
         self.f_prev = (np.clip(obs.tendon_force, self.distribution.f_min, self.distribution.f_max)
                        if obs.tendon_force is not None else np.zeros(self._n_muscles))
-        self._grg_iterations = []
-        self._grg_status[:] = 0
-        self._last_status = -1
-        self._last_bs = None
+        self._store()
+        self._part(_Z_RECORD)[:] = np.nan
+        self._acc[:] = 0.0
 
     def compute(self, obs: Observation, ref: ReferenceSample) -> np.ndarray:
         if obs.activation is None or obs.fiber_length is None:
             raise ValueError("controller 'asmc' observes the full state; Observation.activation/fiber_length are missing")
+        if self._fiber_state == "tendon_force" and obs.tendon_force is None:
+            raise ValueError("controller 'asmc': fiber_state 'tendon_force' needs Observation.tendon_force")
         q, qd = self._state(obs)
         lmt, arms = self.moment_arms(q)
-        st, bs = self.asmc_state, self.bs_state
+        i = self._ref_index
         lf = np.ascontiguousarray(obs.fiber_length, dtype=float)
-        if self._fiber_state == "tendon_force":
-            if obs.tendon_force is None:
-                raise ValueError("controller 'asmc': fiber_state 'tendon_force' needs Observation.tendon_force")
-            measured, lf = lf, np.empty(self._n_muscles)
-            fiber_length_from_force(self.law.muscles.params, np.ascontiguousarray(obs.tendon_force, dtype=float),
-                                    np.ascontiguousarray(lmt, dtype=float), measured, lf)
-        if self._ref_identity:
-            r, rd, rdd = ref.r, ref.rdot, ref.rddot
-        else:
-            i = self._ref_index
-            r, rd, rdd = ref.r[i], ref.rdot[i], ref.rddot[i]
-        bs_out = np.empty((self._n_muscles, 6))
-        u, s, k_new, big_new, d_new, u_next, fallback, status, forces, iterations = chain_kernel(
-            self._arm_packed, q, qd, self._free_model, r, rd, rdd, *self._gain_args,
-            st.k_hat, st.big_k_hat, st.u_prev, st.d_hat,
-            np.ascontiguousarray(arms, dtype=float), np.ascontiguousarray(lmt, dtype=float),
-            lf, np.ascontiguousarray(obs.activation, dtype=float), *self._grg_args,
-            self.f_prev, *self._bs_args, bs.a_d, bs.started, self._anti_windup, self.dt,
-            bs_out, self._flags, self._record,
-        )
-        self.asmc_state = AsmcState(k_new, big_new, u_next, d_new)
-        self._last = AsmcOutput(u, s, self.asmc_state, bool(fallback))
-        self.bs_state = BacksteppingState(forces, bs_out[:, 1].copy(), True)
-        self.f_prev = forces
-        self._grg_status[status] += 1
-        self._grg_iterations.append(int(iterations))
-        self._last_status = int(status)
-        self._last_bs = bs_out
-        return bs_out[:, 0].copy()
+        force = lf if obs.tendon_force is None else np.ascontiguousarray(obs.tendon_force, dtype=float)  # unread then
+        chain_period(self._z, q, qd, np.ascontiguousarray(lmt, dtype=float), np.ascontiguousarray(arms, dtype=float),
+                     lf, np.ascontiguousarray(obs.activation, dtype=float), force, ref.r[i], ref.rdot[i],
+                     ref.rddot[i], self._ints, self._blob, self._acc)
+        self._load()
+        return self._z[self._command_index]
+
+    def compiled_step(self) -> CompiledStep | None:
+        """``asmc_chain_kernel`` over the state vector (the runner's compiled loop, full-state
+        observation); ``None`` when the moment arms are a Python callable (``context.extras``)
+        rather than a ``MomentArms``' own ``at``."""
+        if self._geometry is None:
+            return None
+        return CompiledStep(asmc_chain_kernel, self._z, self._ints, self._blob, self._acc, self._command_index,
+                            self._internal_index, lambda t: self._load(), observes=OBSERVES_FULL_STATE)
 
     def internal_names(self) -> tuple[str, ...]:
         """The ASMC's, then ``grg.iterations``, ``grg.status`` (index into ``grg.STATUS_NAMES``),
@@ -1065,14 +1217,13 @@ class AsmcController(_TwoLinkAsmc):
         )
 
     def internal_values(self) -> np.ndarray:
-        if self._last_bs is None:
-            return np.full(len(self.internal_names()), np.nan)
-        return self._record.copy()  # filled by the compiled chain step
+        return self._z[self._internal_index]  # NaN before the first sample
 
     def metrics(self) -> Mapping[str, Any]:
-        its = np.asarray(self._grg_iterations, dtype=float)
+        counts = self._acc[2:]
+        samples = counts.sum()  # integers: exact
         return {
-            "grg_mean_iterations": float(its.mean()) if its.size else 0.0,
-            "grg_max_iterations": int(its.max()) if its.size else 0,
-            "grg_status_counts": {name: int(c) for name, c in zip(STATUS_NAMES, self._grg_status)},
+            "grg_mean_iterations": float(self._acc[0] / samples) if samples else 0.0,
+            "grg_max_iterations": int(self._acc[1]),
+            "grg_status_counts": {name: int(c) for name, c in zip(STATUS_NAMES, counts)},
         }

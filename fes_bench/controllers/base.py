@@ -17,6 +17,8 @@ from typing import Any, Callable, ClassVar, Mapping, NamedTuple
 
 import numpy as np
 
+from muscles.jit import kernel
+
 from fes_bench.registry import Registry
 
 #: Output-feedback controllers see only the measured angles of their joints.
@@ -166,9 +168,16 @@ class CompiledStep(NamedTuple):
     """A controller period as a numba kernel over a state vector (``Controller.compiled_step``).
 
     ``kernel(state, y, applied, r, integrate, ints, blob, metrics)`` advances ``state`` in place
-    by one sample period: ``y`` the measured angles (rad), ``applied`` the command applied over
-    the period that ends now, ``r`` the reference (rad), ``integrate`` always true here. The
-    next command is then ``state[command_index]``, the recorded internals
+    by one sample period: ``applied`` the command applied over the period that ends now,
+    ``integrate`` always true here. What ``y`` and ``r`` hold is the kernel's ``observes``:
+
+    * ``OBSERVES_JOINT_ANGLE``: ``y`` the measured angles of the controlled joints (p,) rad and
+      ``r`` their reference (p,) rad;
+    * ``OBSERVES_FULL_STATE``: ``y`` the whole ``Observation`` as one vector, laid out as
+      ``full_state_layout`` says, and ``r`` the ``ReferenceSample`` as one vector
+      ``(r, rdot, rddot)`` (3 p,) rad, rad/s, rad/s^2.
+
+    The next command is then ``state[command_index]``, the recorded internals
     ``state[internal_index]``. ``ints``, ``blob`` and ``metrics`` are the kernel's constant
     integers, constant floats and run-metric accumulators. ``finish(t)`` tells the controller
     the time of the last sample the kernel took, so that its Python side agrees.
@@ -182,6 +191,21 @@ class CompiledStep(NamedTuple):
     command_index: np.ndarray
     internal_index: np.ndarray
     finish: Callable[[float], None]
+    observes: str = OBSERVES_JOINT_ANGLE
+
+
+@kernel
+def full_state_layout(p: int, n_joints: int, n_muscles: int) -> tuple[int, int, int, int, int, int, int, int]:
+    """Offsets of a full-state observation vector (``CompiledStep``) and its size: ``q`` (p,) rad
+    measured, ``q_all``, ``qdot_all`` (n_joints,) rad, rad/s, ``activation``, ``fiber_length`` (m),
+    ``tendon_force`` (N), ``excitation`` (n_muscles,) each, in ``Observation``'s order."""
+    q_all = p
+    qdot_all = q_all + n_joints
+    activation = qdot_all + n_joints
+    fiber_length = activation + n_muscles
+    tendon_force = fiber_length + n_muscles
+    excitation = tendon_force + n_muscles
+    return 0, q_all, qdot_all, activation, fiber_length, tendon_force, excitation, excitation + n_muscles
 
 
 CONTROLLERS: Registry[type[Controller]] = Registry("controller", entry_points="fes_bench.controllers")
