@@ -4,10 +4,11 @@ A controller that offers ``compiled_step`` (see ``CompiledStep``) gets every per
 first run here, in one numba call (or one per chunk when a progress bar or a live viewer
 watches): each period measures the controlled angles (the sensor's ``measure_kernel``, or the
 live angles of an ideal sensor), computes the voluntary excitation (``voluntary_kernel``, when
-the protocol has a voluntary drive), advances the controller's state with its kernel, takes the command at ``command_index``, then the runner's drive
-combination and physics (``runner.combine_advance``), the engine clock and the internals'
-rows -- the operations of the runner's Python loop, in the same order, so the results are
-identical bit for bit.
+the protocol has a voluntary drive), builds a full-state kernel's observation vector
+(``full_observation``), advances the controller's state with its kernel, takes the command at
+``command_index``, then the runner's drive combination and physics (``runner.combine_advance``),
+the engine clock and the internals' rows -- the operations of the runner's Python loop, in the
+same order, so the results are identical bit for bit.
 
 The loop is one module-level function that calls the kernels by name, chosen by an integer:
 numba caches such a function on disk, while a closure over a kernel would be recompiled in every
@@ -25,9 +26,12 @@ from typing import Callable
 import numpy as np
 
 from fes_bench.controllers.arm_canceller import arm_canceller_kernel
+from fes_bench.controllers.asmc import asmc_chain_kernel
+from fes_bench.controllers.base import full_state_layout
 from fes_bench.controllers.pid import pid_kernel
 from fes_bench.controllers.predictor import predictor_kernel
 from fes_bench.drives.voluntary import voluntary_kernel
+from fes_bench.plant.engine import S_ACTIVATION, S_FIBER_LENGTH, S_TENDON_FORCE
 from fes_bench.plant.engine import state_views as _engine_views
 from fes_bench.plant.sensors import measure_kernel, sample_source
 from fes_bench.run.kernels import combine_advance, fes_excitation
@@ -82,19 +86,48 @@ def observe(k, qpos, qadr, out, qcols, sensor_ideal, sensor_every, sensor_delay,
     return y, vol
 
 
+@kernel
+def full_observation(y, qpos, qvel, qadr, dadr, muscles, applied, k):
+    """The full-state observation vector (``controllers.base.full_state_layout``) at the period
+    starting at physics step ``k``, as ``Simulation.period`` builds its ``Observation``: the
+    measured angles ``y``, the free joints' live angles and speeds (``qpos``/``qvel`` at ``qadr``/
+    ``dadr``), each muscle's activation, fiber length and tendon force (the engine's ``state``
+    rows) and the excitation ``applied`` over the step before (the first step's at ``k = 0``)."""
+    p, nj, nm = y.shape[0], qadr.shape[0], muscles.shape[1]
+    o = full_state_layout(p, nj, nm)
+    obs = np.empty(o[7])
+    for j in range(p):
+        obs[j] = y[j]
+    for j in range(nj):
+        obs[o[1] + j] = qpos[qadr[j]]
+        obs[o[2] + j] = qvel[dadr[j]]
+    row = k - 1 if k > 0 else 0
+    for i in range(nm):
+        obs[o[3] + i] = muscles[S_ACTIVATION, i]
+        obs[o[4] + i] = muscles[S_FIBER_LENGTH, i]
+        obs[o[5] + i] = muscles[S_TENDON_FORCE, i]
+        obs[o[6] + i] = applied[row, i]
+    return obs
+
+
 #: The controller kernels ``controller_periods`` runs, by its first argument.
-KERNEL_PREDICTOR, KERNEL_PID, KERNEL_ARM_CANCELLER = 0, 1, 2
+KERNEL_PREDICTOR, KERNEL_PID, KERNEL_ARM_CANCELLER, KERNEL_ASMC = 0, 1, 2, 3
 
 
 @kernel
 def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
-                      r, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
+                      r, full_state, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
                       addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr, qcols, sensor_ideal,
                 sensor_every, sensor_delay, noise, quantum, has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints,
                 vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log, has_stim, stim, stimulated):
     """Periods ``k0, k0 + every, ... < k1`` of a run whose controller kernel is ``which``
     (``KERNEL_PREDICTOR``: ``predictor_kernel``, ``KERNEL_PID``: ``pid_kernel``,
-    ``KERNEL_ARM_CANCELLER``: ``arm_canceller_kernel``; they share a signature).
+    ``KERNEL_ARM_CANCELLER``: ``arm_canceller_kernel``, ``KERNEL_ASMC``: ``asmc_chain_kernel``;
+    they share ``CompiledStep``'s signature).
+
+    ``full_state`` is the kernel's ``CompiledStep.observes``: true for a full-state kernel, which
+    gets ``full_observation`` for the measured angles and the rows of ``r`` are then
+    ``(r, rdot, rddot)``.
 
     The sensor's arguments (``qcols``, the controlled joints' angle columns of ``out``, to
     ``quantum``) are ``AngleSensor.kernel_arguments``; the voluntary drive's (``has_vol`` to
@@ -103,7 +136,8 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
     Returns ``(status, steps, index, k, t, applied_cmd)``: on a divergence, the period ``k`` that
     diverged and the engine clock before it.
     """
-    qpos = _engine_views(addr, idx)[0]
+    views = _engine_views(addr, idx)
+    qpos, qvel, dadr = views[0], views[1], views[6]
     no_stimulation = np.zeros((0, passive.shape[1]))
     for k in range(k0, k1, every):
         n = min(every, nsteps - k)
@@ -117,12 +151,15 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
         # Flags as run-time bools (``bool(...)``), not literals: the kernels are also called from
         # Python (the first period, ``combine_advance`` from the Python loop), where a flag is a
         # plain bool, and a literal would compile each of them a second time (cold start).
+        obs = full_observation(y, qpos, qvel, qadr_all, dadr, state, applied, k) if full_state else y
         if which == KERNEL_PREDICTOR:
-            predictor_kernel(cstate, y, applied_cmd, r[k], bool(True), ints, blob, acc)
+            predictor_kernel(cstate, obs, applied_cmd, r[k], bool(True), ints, blob, acc)
         elif which == KERNEL_PID:
-            pid_kernel(cstate, y, applied_cmd, r[k], bool(True), ints, blob, acc)
+            pid_kernel(cstate, obs, applied_cmd, r[k], bool(True), ints, blob, acc)
+        elif which == KERNEL_ARM_CANCELLER:
+            arm_canceller_kernel(cstate, obs, applied_cmd, r[k], bool(True), ints, blob, acc)
         else:
-            arm_canceller_kernel(cstate, y, applied_cmd, r[k], bool(True), ints, blob, acc)
+            asmc_chain_kernel(cstate, obs, applied_cmd, r[k], bool(True), ints, blob, acc)
         cmd = cstate[command_index]
         if has_stim:  # the stimulator's period (Simulation.period's order: after the command)
             stimulator_period(k, n, stop, fes_excitation(mode, cmd, pos, neg)[1], *stim)
@@ -143,7 +180,8 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
 #: Controller kernel -> its compiled loop.
 LOOPS: dict[Callable, Callable] = {predictor_kernel: functools.partial(controller_periods, KERNEL_PREDICTOR),
                                    pid_kernel: functools.partial(controller_periods, KERNEL_PID),
-                                   arm_canceller_kernel: functools.partial(controller_periods, KERNEL_ARM_CANCELLER)}
+                                   arm_canceller_kernel: functools.partial(controller_periods, KERNEL_ARM_CANCELLER),
+                                   asmc_chain_kernel: functools.partial(controller_periods, KERNEL_ASMC)}
 
 
 def compiled_loop(kernel: Callable) -> Callable | None:

@@ -207,10 +207,11 @@ class Simulation:
     is one loop of ``period(k)``: measure, command, drives, combine, advance, record.
 
     ``period`` is the only stepping path. When nothing in Python takes part in a period (the
-    controller offers a compiled step, no open-loop or torque input, output feedback, no
-    stimulator; the sensor and the voluntary drive are compiled kernels), every period after the first runs in the controller's
-    compiled loop (``fes_bench.run.compiled_loops``): the same operations in the same order,
-    compiled, so the results are identical bit for bit.
+    controller offers a compiled step, no open-loop or torque input; the sensor, the voluntary
+    drive and the stimulator are compiled kernels, and a full-state controller's observation is
+    packed by the loop), every period after the first runs in the controller's compiled loop
+    (``fes_bench.run.compiled_loops``): the same operations in the same order, compiled, so the
+    results are identical bit for bit.
     """
 
     def __init__(self, protocol: Protocol, progress: Callable[[float], None] | None = None,
@@ -318,7 +319,7 @@ class Simulation:
                         self.meas_log, self.stimulated[:0])
         self.times = t.tolist()
         self.loop_load_s = 0.0  # loading the compiled loop, counted as set-up
-        self.compilable = (self.open_loop_cmd is None and not motors and not self.observes_full)
+        self.compilable = self.open_loop_cmd is None and not motors
         # the true angles' columns in ``out`` (after time), for the compiled loops' sensor
         self.qcols = 1 + jidx
 
@@ -393,10 +394,13 @@ class Simulation:
             return False
         ka = self.kargs
         chunk = self.nsteps if self.progress is None and self.observer is None else self.every * self.report_every
+        # a full-state kernel observes the whole state and the reference with its derivatives
+        full = step.observes == OBSERVES_FULL_STATE
+        ref = np.ascontiguousarray(np.hstack((self.r, self.rd, self.rdd))) if full else self.r
         self.loop_load_s = _compiled_periods(
             loop, step, self.engine, self.times, self.nsteps, self.every, chunk,
             (step.state, step.ints, step.blob, step.metrics, step.command_index, step.internal_index,
-             self.internal_log, self.r),
+             self.internal_log, ref, full),
             (self.mode, self.pos, self.neg, self.passive, self.zeros_m, self.requested, self.applied, self.cmd_log,
              self.fes_log, ka[0], ka[1], ka[2], ka[3], self.torque, self.tremor_torque, self.h),
             (self.out, ka[5], self.meas_log, self.qadr_ctrl, self.qcols, *self.sensor.kernel_arguments(),
