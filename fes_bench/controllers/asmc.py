@@ -61,7 +61,9 @@ Controllers (registered on import):
 
 * ``"asmc_torque"``: the joint moments (N m) of eq. 2.17 for a torque-driven arm; command
   kind ``"joint"`` with one entry per controlled joint, in newton-metres (not the
-  normalised [-1, 1] virtual commands of other joint-kind controllers).
+  normalised [-1, 1] virtual commands of other joint-kind controllers). One sample is
+  ``torque_period`` over a state vector, called by ``compute`` and, through ``compiled_step``
+  (``asmc_torque_kernel``), by the runner's compiled loop.
 * ``"asmc"``: the full chain of section 2.4.2 to six muscle excitations: ASMC moments,
   GRG force distribution (``grg``), backstepping levels 2-3 (``backstepping``) with the
   controller's own nominal Thelen muscles. Observes the full state. When the GRG reports
@@ -533,33 +535,125 @@ def chain_kernel(
     return u, s, k_new, big_new, d_new, u_next, fallback, status, forces, iterations
 
 
-# --------------------------------------------------------------------------- the chain's period
-# ``AsmcController``'s ``ints``: a header of sizes and flags, the state vector's and the constants'
-# part offsets, the controlled joints' indices, then the nominal geometry's arguments
-# (``moment_arm_arguments``; none when the moment arms are a Python callable).
-# Header: n controlled model joints, M muscles, the muscle parameters' columns, the lengths of
-# Observation.q and .q_all, then flags and the GRG's integer settings.
-(_I_N, _I_M, _I_NPARAM, _I_NY, _I_NJ, _I_IDENTITY, _I_DEAD_ZONE, _I_ISOMETRIC, _I_MAX_ITERATIONS, _I_DIRECTION,
+# --------------------------------------------------------------------------- the compiled periods
+# Both controllers keep their state in one vector and their constants in ``ints`` / ``blob``, in one
+# layout (the torque controller's chain parts are empty). ``ints``: a header, the state vector's and
+# the constants' part offsets, the controlled joints' indices, then the nominal geometry's
+# arguments (``moment_arm_arguments``; none for the torque controller or moment arms given as a
+# Python callable).
+#: Header: n controlled model joints, the lengths of Observation.q and .q_all, the state's
+#: identity flag (q_all is (shoulder, elbow)), dead_zone; the chain's: M muscles, the muscle
+#: parameters' columns, isometric force bounds, GRG iteration cap and direction, anti-windup, the
+#: fiber state from the tendon forces (0 for the torque controller).
+(_I_N, _I_NY, _I_NJ, _I_IDENTITY, _I_DEAD_ZONE, _I_M, _I_NPARAM, _I_ISOMETRIC, _I_MAX_ITERATIONS, _I_DIRECTION,
  _I_ANTI_WINDUP, _I_FROM_FORCE) = range(12)
-#: The state vector's parts, in order: k_hat (n), K_hat (n x n), u_prev (n), d_hat (n), the previous
-#: desired forces (M), desired activations (M), started (1), the record (``internal_names``), the
-#: command (M).
-_Z_K, _Z_BIG_K, _Z_U_PREV, _Z_D_HAT, _Z_F_PREV, _Z_A_D, _Z_STARTED, _Z_RECORD, _Z_COMMAND = range(9)
+#: The state vector's parts, in order: k_hat (n), K_hat (n x n), u_prev (n), d_hat (n), the record
+#: (``internal_names``), the command; the chain's: the previous desired forces (M), desired
+#: activations (M), started (1).
+_Z_K, _Z_BIG_K, _Z_U_PREV, _Z_D_HAT, _Z_RECORD, _Z_COMMAND, _Z_F_PREV, _Z_A_D, _Z_STARTED = range(9)
 #: The constants' parts, in order: the nominal arm (``TwoLinkParameters.packed``), the gains
-#: (``AsmcGains.packed``, n x 10), K_hat's bounds (n x n each), the nominal muscles' parameters
-#: (M x P), the GRG's force bounds (M each) and weights (M x M each), the backstepping gains (M x 4),
-#: the locked posture (2, model order), then force tolerance, cross coupling and dt.
-(_B_ARM, _B_GAINS, _B_BIG_K_MIN, _B_BIG_K_MAX, _B_PARAMS, _B_F_MIN, _B_F_MAX, _B_W1, _B_W2, _B_BS, _B_Q_LOCKED,
- _B_SCALARS) = range(12)
-_I_Z = 12  # 10 entries: each part's start, then the end
-_I_B = _I_Z + 10  # 13 entries
-_I_INDEX = _I_B + 13  # the controlled joints' model indices, Observation.q_all indices, reference indices (n each)
+#: (``AsmcGains.packed``, n x 10), K_hat's bounds (n x n each), the locked posture (2, model
+#: order), dt; the chain's: the nominal muscles' parameters (M x P), the GRG's force bounds (M each)
+#: and weights (M x M each), the backstepping gains (M x 4), force tolerance and cross coupling.
+(_B_ARM, _B_GAINS, _B_BIG_K_MIN, _B_BIG_K_MAX, _B_Q_LOCKED, _B_DT, _B_PARAMS, _B_F_MIN, _B_F_MAX, _B_W1, _B_W2,
+ _B_BS, _B_CHAIN) = range(13)
+_Z_PARTS, _B_PARTS = 9, 13
+_I_Z = 12  # the state's part starts, then its end
+_I_B = _I_Z + _Z_PARTS + 1  # the constants' part starts, then their end
+_I_INDEX = _I_B + _B_PARTS + 1  # the controlled joints' model indices, q_all indices, reference indices (n each)
 
 
 def _packed(parts: Sequence[ArrayLike]) -> tuple[np.ndarray, np.ndarray]:
     """The parts flattened (C order) end to end, and their starts with the end (int64)."""
     flat = [np.ravel(np.asarray(a, dtype=np.float64)) for a in parts]
     return np.concatenate(flat), np.cumsum([0] + [a.size for a in flat]).astype(np.int64)
+
+
+@kernel
+def _model_sample(y: np.ndarray, ref: np.ndarray, ints: np.ndarray, blob: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(q, qd, r, rd, rdd)`` of a full-state ``y`` and ``ref`` (``CompiledStep``): both model
+    joints' angles and speeds (2,) (``_TwoLinkAsmc._state``: a locked joint at its angle, speed 0)
+    and the controlled joints' reference (n,) in model order."""
+    n, ny, nj = ints[_I_N], ints[_I_NY], ints[_I_NJ]
+    layout = full_state_layout(ny, nj, 0)  # q_all and qdot_all precede the muscles' entries
+    o_q, o_qd = layout[1], layout[2]
+    free = ints[_I_INDEX:_I_INDEX + n]
+    state_index = ints[_I_INDEX + n:_I_INDEX + 2 * n]
+    ref_index = ints[_I_INDEX + 2 * n:_I_INDEX + 3 * n]
+    if ints[_I_IDENTITY] != 0:
+        q = y[o_q:o_q + 2].copy()
+        qd = y[o_qd:o_qd + 2].copy()
+    else:
+        b = ints[_I_B + _B_Q_LOCKED]
+        q = blob[b:b + 2].copy()
+        qd = np.zeros(2)
+        for j in range(n):
+            q[free[j]] = y[o_q + state_index[j]]
+            qd[free[j]] = y[o_qd + state_index[j]]
+    r = np.empty(n)
+    rd = np.empty(n)
+    rdd = np.empty(n)
+    for j in range(n):
+        r[j] = ref[ref_index[j]]
+        rd[j] = ref[ny + ref_index[j]]
+        rdd[j] = ref[2 * ny + ref_index[j]]
+    return q, qd, r, rd, rdd
+
+
+@kernel
+def torque_period(z: np.ndarray, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray,
+                  ints: np.ndarray, blob: np.ndarray) -> None:
+    """One sample of ``AsmcTorqueController`` on its state vector ``z`` (advanced in place):
+    ``two_link.reduced_drift_and_gain`` at ``q``, ``qd`` (2,) rad, rad/s (both model joints), then
+    ``asmc_step`` on the reference ``r``, ``rd``, ``rdd`` (n,) in model order; the joint moments
+    (N m) at the command's entries of the controlled joints (``context.joints`` order), zero
+    elsewhere."""
+    n = ints[_I_N]
+    zo = ints[_I_Z:_I_Z + _Z_PARTS + 1]
+    bo = ints[_I_B:_I_B + _B_PARTS + 1]
+    free = ints[_I_INDEX:_I_INDEX + n]
+    ref_index = ints[_I_INDEX + 2 * n:_I_INDEX + 3 * n]
+    f, g = _reduced_drift_and_gain(blob[bo[_B_ARM]:bo[_B_ARM + 1]], q, qd, free)
+    e = np.empty(n)
+    edot = np.empty(n)
+    for j in range(n):
+        e[j] = q[free[j]] - r[j]
+        edot[j] = qd[free[j]] - rd[j]
+    u, s, k_new, big_new, d_new, fallback = _asmc_update(
+        f, g, e, edot, rdd, blob[bo[_B_GAINS]:bo[_B_GAINS + 1]].reshape((n, 10)),
+        blob[bo[_B_BIG_K_MIN]:bo[_B_BIG_K_MIN + 1]].reshape((n, n)),
+        blob[bo[_B_BIG_K_MAX]:bo[_B_BIG_K_MAX + 1]].reshape((n, n)), z[zo[_Z_K]:zo[_Z_K + 1]],
+        z[zo[_Z_BIG_K]:zo[_Z_BIG_K + 1]].reshape((n, n)), z[zo[_Z_U_PREV]:zo[_Z_U_PREV + 1]],
+        z[zo[_Z_D_HAT]:zo[_Z_D_HAT + 1]], ints[_I_DEAD_ZONE] != 0, blob[bo[_B_DT]],
+    )
+    rec = zo[_Z_RECORD]  # s, tau, k_hat, K_hat (row-major), d_hat, fallback
+    for j in range(n):
+        z[zo[_Z_K] + j] = k_new[j]
+        z[zo[_Z_U_PREV] + j] = u[j]
+        z[zo[_Z_D_HAT] + j] = d_new[j]
+        z[rec + j] = s[j]
+        z[rec + n + j] = u[j]
+        z[rec + 2 * n + j] = k_new[j]
+        z[rec + 3 * n + n * n + j] = d_new[j]
+        for k in range(n):
+            z[zo[_Z_BIG_K] + j * n + k] = big_new[j, k]
+            z[rec + 3 * n + j * n + k] = big_new[j, k]
+    z[rec + 4 * n + n * n] = 1.0 if fallback else 0.0
+    for c in range(zo[_Z_COMMAND], zo[_Z_COMMAND + 1]):
+        z[c] = 0.0
+    for j in range(n):
+        z[zo[_Z_COMMAND] + ref_index[j]] = u[j]
+
+
+@kernel
+def asmc_torque_kernel(z: np.ndarray, y: np.ndarray, applied: np.ndarray, ref: np.ndarray, integrate: bool,
+                       ints: np.ndarray, blob: np.ndarray, acc: np.ndarray) -> None:
+    """One controller period of ``AsmcTorqueController`` (``CompiledStep``'s signature, full-state
+    ``y`` and ``ref``; ``applied``, ``integrate`` and ``acc`` unused): ``_model_sample``, then
+    ``torque_period``."""
+    q, qd, r, rd, rdd = _model_sample(y, ref, ints, blob)
+    torque_period(z, q, qd, r, rd, rdd, ints, blob)
 
 
 @kernel
@@ -578,15 +672,15 @@ def chain_period(
     max) and its statuses (``STATUS_NAMES`` order from ``acc[2]``).
     """
     n, m, p = ints[_I_N], ints[_I_M], ints[_I_NPARAM]
-    zo = ints[_I_Z:_I_Z + 10]
-    bo = ints[_I_B:_I_B + 13]
+    zo = ints[_I_Z:_I_Z + _Z_PARTS + 1]
+    bo = ints[_I_B:_I_B + _B_PARTS + 1]
     free = ints[_I_INDEX:_I_INDEX + n]
     params = blob[bo[_B_PARAMS]:bo[_B_PARAMS + 1]].reshape((m, p))
     fiber = lf
     if ints[_I_FROM_FORCE] != 0:
         fiber = np.empty(m)
         fiber_length_from_force(params, force, lmt, lf, fiber)
-    sc = bo[_B_SCALARS]
+    sc = bo[_B_CHAIN]
     bs_out = np.empty((m, 6))
     flags = np.empty(m, dtype=np.int64)
     u, s, k_new, big_new, d_new, u_next, fallback, status, forces, iterations = chain_kernel(
@@ -599,7 +693,7 @@ def chain_period(
         blob[bo[_B_W1]:bo[_B_W1 + 1]].reshape((m, m)), blob[bo[_B_W2]:bo[_B_W2 + 1]].reshape((m, m)), blob[sc],
         ints[_I_MAX_ITERATIONS], ints[_I_DIRECTION], z[zo[_Z_F_PREV]:zo[_Z_F_PREV + 1]],
         blob[bo[_B_BS]:bo[_B_BS + 1]].reshape((m, 4)), blob[sc + 1], z[zo[_Z_A_D]:zo[_Z_A_D + 1]],
-        z[zo[_Z_STARTED]] != 0.0, ints[_I_ANTI_WINDUP] != 0, blob[sc + 2], bs_out, flags,
+        z[zo[_Z_STARTED]] != 0.0, ints[_I_ANTI_WINDUP] != 0, blob[bo[_B_DT]], bs_out, flags,
         z[zo[_Z_RECORD]:zo[_Z_RECORD + 1]],
     )
     for j in range(n):
@@ -621,36 +715,16 @@ def chain_period(
 @kernel
 def asmc_chain_kernel(z: np.ndarray, y: np.ndarray, applied: np.ndarray, ref: np.ndarray, integrate: bool,
                       ints: np.ndarray, blob: np.ndarray, acc: np.ndarray) -> None:
-    """One controller period (``CompiledStep``'s signature, full-state ``y`` and ``ref``;
-    ``applied`` and ``integrate`` unused): both model joints' state from ``q_all``, ``qdot_all``
-    (``_TwoLinkAsmc._state``), the nominal geometry there (``moment_arms_kernel``), the reference
-    in model order, then ``chain_period``."""
+    """One controller period of ``AsmcController`` (``CompiledStep``'s signature, full-state ``y``
+    and ``ref``; ``applied`` and ``integrate`` unused): ``_model_sample``, the nominal geometry
+    there (``moment_arms_kernel``), then ``chain_period``."""
     n, m, ny, nj = ints[_I_N], ints[_I_M], ints[_I_NY], ints[_I_NJ]
     layout = full_state_layout(ny, nj, m)
-    o_q, o_qd, o_act, o_lf, o_force = layout[1], layout[2], layout[3], layout[4], layout[5]
-    bo = ints[_I_B:_I_B + 13]
-    free = ints[_I_INDEX:_I_INDEX + n]
-    state_index = ints[_I_INDEX + n:_I_INDEX + 2 * n]
-    ref_index = ints[_I_INDEX + 2 * n:_I_INDEX + 3 * n]
-    if ints[_I_IDENTITY] != 0:
-        q = y[o_q:o_q + 2].copy()
-        qd = y[o_qd:o_qd + 2].copy()
-    else:
-        q = blob[bo[_B_Q_LOCKED]:bo[_B_Q_LOCKED + 1]].copy()
-        qd = np.zeros(2)
-        for j in range(n):
-            q[free[j]] = y[o_q + state_index[j]]
-            qd[free[j]] = y[o_qd + state_index[j]]
+    o_act, o_lf, o_force = layout[3], layout[4], layout[5]
+    q, qd, r, rd, rdd = _model_sample(y, ref, ints, blob)
     lmt = np.empty(m)
     arms = np.empty((m, 2))
     moment_arms_kernel(ints[_I_INDEX + 3 * n:], q, lmt, arms)
-    r = np.empty(n)
-    rd = np.empty(n)
-    rdd = np.empty(n)
-    for j in range(n):
-        r[j] = ref[ref_index[j]]
-        rd[j] = ref[ny + ref_index[j]]
-        rdd[j] = ref[2 * ny + ref_index[j]]
     chain_period(z, q, qd, lmt, arms, y[o_lf:o_lf + m].copy(), y[o_act:o_act + m].copy(),
                  y[o_force:o_force + m].copy(), r, rd, rdd, ints, blob, acc)
 
@@ -918,6 +992,59 @@ class _TwoLinkAsmc(Controller):
             )
         return arr[self._ref_index].astype(float)
 
+    # ------------------------------------------------------------- the state vector
+    def _setup_vectors(self, context: ControllerContext, *, n_commands: int,
+                       chain_header: Sequence[int] = (0,) * 7, chain_constants: Sequence[ArrayLike] = ((),) * 7,
+                       n_muscles: int = 0, geometry: np.ndarray | None = None) -> None:
+        """The state vector ``_z`` (parts ``_Z_*``: the chain's of ``n_muscles``), the constants
+        ``_ints`` (``chain_header`` after the ASMC's, ``geometry``: ``moment_arm_arguments``) and
+        ``_blob`` (``chain_constants`` after the ASMC's), read-only as the other compiled
+        controllers' (the compiled loop then compiles once for all of them), and the GRG's counters
+        ``_acc``."""
+        nj, m = len(self.model_joints), n_muscles
+        self._z, self._zo = _packed([np.zeros(nj), np.zeros((nj, nj)), np.zeros(nj), np.zeros(nj),
+                                     np.full(len(self.internal_names()), np.nan), np.zeros(n_commands), np.zeros(m),
+                                     np.zeros(m), np.zeros(1 if m else 0)])
+        gains = self.gains
+        self._blob, b_offsets = _packed([self.arm.packed, gains.packed, gains.big_k_min, gains.big_k_max,
+                                         self._q_locked, [self.dt], *chain_constants])
+        header = [nj, len(context.joints), len(self.free_joints), self._state_identity, gains.dead_zone, *chain_header]
+        self._ints = np.concatenate([
+            np.array(header, dtype=np.int64), self._zo, b_offsets, np.asarray(self._free_model, dtype=np.int64),
+            np.asarray(self._state_index, dtype=np.int64), np.asarray(self._ref_index, dtype=np.int64),
+            geometry if geometry is not None else np.zeros(0, dtype=np.int64),
+        ])
+        self._blob.setflags(write=False)
+        self._ints.setflags(write=False)
+        self._acc = np.zeros(2 + len(STATUS_NAMES))  # the chain's GRG: iterations' sum and max, count per status
+        self._internal_index = np.arange(self._zo[_Z_RECORD], self._zo[_Z_RECORD + 1], dtype=np.int64)
+        self._command_index = np.arange(self._zo[_Z_COMMAND], self._zo[_Z_COMMAND + 1], dtype=np.int64)
+
+    def _part(self, which: int) -> np.ndarray:
+        """Part ``which`` (``_Z_*``) of the state vector (a view)."""
+        return self._z[self._zo[which]:self._zo[which + 1]]
+
+    def _store(self) -> None:
+        """``asmc_state`` into the state vector."""
+        st = self.asmc_state
+        for which, value in ((_Z_K, st.k_hat), (_Z_BIG_K, st.big_k_hat), (_Z_U_PREV, st.u_prev), (_Z_D_HAT, st.d_hat)):
+            self._part(which)[:] = np.ravel(value)
+
+    def _load(self) -> None:
+        """``asmc_state`` and the last output from the state vector, after a sample (``compute`` or
+        the compiled loop's ``finish``)."""
+        nj = len(self.model_joints)
+        self.asmc_state = AsmcState(self._part(_Z_K).copy(), self._part(_Z_BIG_K).reshape(nj, nj).copy(),
+                                    self._part(_Z_U_PREV).copy(), self._part(_Z_D_HAT).copy())
+        record = self._part(_Z_RECORD)  # s, tau, k_hat, K_hat, d_hat, fallback, ...
+        self._last = AsmcOutput(record[nj:2 * nj].copy(), record[:nj].copy(), self.asmc_state,
+                                bool(record[4 * nj + nj * nj]))
+
+    def _compiled_step(self, kernel: Callable[..., None]) -> CompiledStep:
+        """``kernel`` over the state vector (the runner's compiled loop, full-state observation)."""
+        return CompiledStep(kernel, self._z, self._ints, self._blob, self._acc, self._command_index,
+                            self._internal_index, lambda t: self._load(), observes=OBSERVES_FULL_STATE)
+
     # ------------------------------------------------------------- the ASMC layer
     def reset(self, obs: Observation, ref: ReferenceSample) -> None:
         self.asmc_state = self.gains.project(
@@ -925,6 +1052,9 @@ class _TwoLinkAsmc(Controller):
                       np.zeros(len(self.model_joints)))
         )
         self._last = None
+        self._store()
+        self._part(_Z_RECORD)[:] = np.nan
+        self._acc[:] = 0.0
 
     def _state(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
         """(q, qd) of both model joints (shoulder, elbow), a locked one at its angle, speed 0."""
@@ -938,15 +1068,6 @@ class _TwoLinkAsmc(Controller):
         qd[self._free_model] = obs.qdot_all[self._state_index]
         return q, qd
 
-    def _asmc(self, q: np.ndarray, qd: np.ndarray, ref: ReferenceSample) -> "AsmcOutput":
-        i, free = self._ref_index, self._free_model
-        f, g = _reduced_drift_and_gain(self.arm.packed, q, qd, free)
-        out = asmc_step(self.gains, self.asmc_state, f, g, q[free] - ref.r[i], qd[free] - ref.rdot[i], ref.rddot[i],
-                        self.dt)
-        self.asmc_state = out.state
-        self._g = g
-        return out
-
     def internal_names(self) -> tuple[str, ...]:
         """``s.<joint>``, ``tau.<joint>`` (N m), ``k_hat.<joint>``, ``big_k_hat.<joint>.<joint>``,
         ``d_hat.<joint>`` (rad/s^2), ``fallback`` (1 when eq. 2.10 had no consistent solution),
@@ -958,11 +1079,7 @@ class _TwoLinkAsmc(Controller):
         )
 
     def internal_values(self) -> np.ndarray:
-        if self._last is None:
-            return np.full(len(self.internal_names()), np.nan)
-        st = self.asmc_state
-        return np.concatenate((self._last.s, self._last.u, st.k_hat, st.big_k_hat.ravel(), st.d_hat,
-                               (float(self._last.fallback),)))
+        return self._z[self._internal_index]  # NaN before the first sample
 
     def internals(self) -> Mapping[str, float]:
         return dict(zip(self.internal_names(), self.internal_values().tolist()))
@@ -992,13 +1109,18 @@ class AsmcTorqueController(_TwoLinkAsmc):
         params = _given(params)
         _check_keys(self.name, params, self._ASMC_KEYS)
         super().__init__(params, context)
+        self._setup_vectors(context, n_commands=len(context.joints))
 
     def compute(self, obs: Observation, ref: ReferenceSample) -> np.ndarray:
         q, qd = self._state(obs)
-        self._last = self._asmc(q, qd, ref)
-        command = np.zeros(len(self.context.joints))
-        command[self._ref_index] = self._last.u
-        return command
+        i = self._ref_index
+        torque_period(self._z, q, qd, ref.r[i], ref.rdot[i], ref.rddot[i], self._ints, self._blob)
+        self._load()
+        return self._z[self._command_index]
+
+    def compiled_step(self) -> CompiledStep | None:
+        """``asmc_torque_kernel`` over the state vector (the runner's compiled loop)."""
+        return self._compiled_step(asmc_torque_kernel)
 
 def _arm26_muscle_properties(names: Sequence[str]) -> list[Thelen2003Properties]:
     from importlib.resources import files
@@ -1104,64 +1226,35 @@ class AsmcController(_TwoLinkAsmc):
         self._n_muscles = n
         self.bs_state = self.law.initial_state()
         self.f_prev = np.zeros(n)
-        self._setup_state_vector(context)
+        self._setup_chain_vectors(context)
 
-    def _setup_state_vector(self, context: ControllerContext) -> None:
-        """The state vector ``_z`` (parts ``_Z_*``), the constants ``_ints``, ``_blob`` and the GRG's
-        counters ``_acc`` of ``chain_period`` (read-only constants, as the other compiled
-        controllers': the compiled loop then compiles once for all of them)."""
-        nj, m = len(self.model_joints), self._n_muscles
-        n_record = len(self.internal_names())
-        self._z, z_offsets = _packed([np.zeros(nj), np.zeros((nj, nj)), np.zeros(nj), np.zeros(nj), np.zeros(m),
-                                      np.zeros(m), np.zeros(1), np.full(n_record, np.nan), np.zeros(m)])
-        self._zo = z_offsets
-        law, dist, gains = self.law, self.distribution, self.gains
-        bs_gains = np.column_stack([law.fiber_length_gain, law.fiber_length_boundary, law.activation_gain,
-                                    law.activation_boundary])
-        self._blob, b_offsets = _packed([
-            self.arm.packed, gains.packed, gains.big_k_min, gains.big_k_max, law.muscles.params, dist.f_min,
-            dist.f_max, dist.w1, dist.w2, bs_gains, self._q_locked,
-            [dist.force_tolerance, law.cross_coupling, self.dt],
-        ])
-        # the nominal geometry's compiled twin, when the moment arms are a MomentArms' own
+    def _setup_chain_vectors(self, context: ControllerContext) -> None:
+        """``_setup_vectors`` with the chain's settings and constants (``_I_M`` .., ``_B_PARAMS`` ..)
+        and, when the moment arms are a ``MomentArms``' own ``at``, its compiled twin's arguments."""
+        law, dist, m = self.law, self.distribution, self._n_muscles
         geometry = getattr(self.moment_arms, "__self__", None)
         self._geometry = (geometry if isinstance(geometry, MomentArms)
                           and getattr(self.moment_arms, "__func__", None) is MomentArms.at else None)
-        header = [nj, m, law.muscles.params.shape[1], len(context.joints), len(self.free_joints),
-                  self._state_identity, gains.dead_zone, self._isometric_bounds, dist.max_iterations,
-                  DIRECTIONS[dist.direction], self._anti_windup, self._fiber_state == "tendon_force"]
-        self._ints = np.concatenate([
-            np.array(header, dtype=np.int64), z_offsets, b_offsets,
-            np.asarray(self._free_model, dtype=np.int64), np.asarray(self._state_index, dtype=np.int64),
-            np.asarray(self._ref_index, dtype=np.int64),
-            moment_arm_arguments(self._geometry) if self._geometry is not None else np.zeros(0, dtype=np.int64),
-        ])
-        self._blob.setflags(write=False)
-        self._ints.setflags(write=False)
-        self._acc = np.zeros(2 + len(STATUS_NAMES))  # GRG iterations' sum and max, count per status
-        self._internal_index = np.arange(z_offsets[_Z_RECORD], z_offsets[_Z_RECORD + 1], dtype=np.int64)
-        self._command_index = np.arange(z_offsets[_Z_COMMAND], z_offsets[_Z_COMMAND + 1], dtype=np.int64)
-
-    def _part(self, which: int) -> np.ndarray:
-        """Part ``which`` (``_Z_*``) of the state vector (a view)."""
-        return self._z[self._zo[which]:self._zo[which + 1]]
+        self._setup_vectors(
+            context, n_commands=m, n_muscles=m,
+            chain_header=(m, law.muscles.params.shape[1], self._isometric_bounds, dist.max_iterations,
+                          DIRECTIONS[dist.direction], self._anti_windup, self._fiber_state == "tendon_force"),
+            chain_constants=(law.muscles.params, dist.f_min, dist.f_max, dist.w1, dist.w2,
+                             np.column_stack([law.fiber_length_gain, law.fiber_length_boundary, law.activation_gain,
+                                              law.activation_boundary]),
+                             [dist.force_tolerance, law.cross_coupling]),
+            geometry=moment_arm_arguments(self._geometry) if self._geometry is not None else None,
+        )
 
     def _store(self) -> None:
-        """The Python-side state (``asmc_state``, ``bs_state``, ``f_prev``) into the state vector."""
-        st, bs = self.asmc_state, self.bs_state
-        for which, value in ((_Z_K, st.k_hat), (_Z_BIG_K, st.big_k_hat), (_Z_U_PREV, st.u_prev), (_Z_D_HAT, st.d_hat),
-                             (_Z_F_PREV, self.f_prev), (_Z_A_D, bs.a_d), (_Z_STARTED, float(bs.started))):
+        """``asmc_state``, ``bs_state`` and ``f_prev`` into the state vector."""
+        super()._store()
+        bs = self.bs_state
+        for which, value in ((_Z_F_PREV, self.f_prev), (_Z_A_D, bs.a_d), (_Z_STARTED, float(bs.started))):
             self._part(which)[:] = np.ravel(value)
 
     def _load(self) -> None:
-        """The Python-side state from the state vector, after a sample (``compute`` or the
-        compiled loop's ``finish``)."""
-        nj = len(self.model_joints)
-        self.asmc_state = AsmcState(self._part(_Z_K).copy(), self._part(_Z_BIG_K).reshape(nj, nj).copy(),
-                                    self._part(_Z_U_PREV).copy(), self._part(_Z_D_HAT).copy())
-        record = self._part(_Z_RECORD)  # s, tau, k_hat, K_hat, d_hat, fallback, GRG iterations and status, ...
-        o = 4 * nj + nj * nj
-        self._last = AsmcOutput(record[nj:2 * nj].copy(), record[:nj].copy(), self.asmc_state, bool(record[o]))
+        super()._load()
         self.f_prev = self._part(_Z_F_PREV).copy()
         self.bs_state = BacksteppingState(self.f_prev.copy(), self._part(_Z_A_D).copy(), bool(self._part(_Z_STARTED)[0]))
 
@@ -1179,8 +1272,6 @@ class AsmcController(_TwoLinkAsmc):
         self.f_prev = (np.clip(obs.tendon_force, self.distribution.f_min, self.distribution.f_max)
                        if obs.tendon_force is not None else np.zeros(self._n_muscles))
         self._store()
-        self._part(_Z_RECORD)[:] = np.nan
-        self._acc[:] = 0.0
 
     def compute(self, obs: Observation, ref: ReferenceSample) -> np.ndarray:
         if obs.activation is None or obs.fiber_length is None:
@@ -1202,10 +1293,7 @@ class AsmcController(_TwoLinkAsmc):
         """``asmc_chain_kernel`` over the state vector (the runner's compiled loop, full-state
         observation); ``None`` when the moment arms are a Python callable (``context.extras``)
         rather than a ``MomentArms``' own ``at``."""
-        if self._geometry is None:
-            return None
-        return CompiledStep(asmc_chain_kernel, self._z, self._ints, self._blob, self._acc, self._command_index,
-                            self._internal_index, lambda t: self._load(), observes=OBSERVES_FULL_STATE)
+        return None if self._geometry is None else self._compiled_step(asmc_chain_kernel)
 
     def internal_names(self) -> tuple[str, ...]:
         """The ASMC's, then ``grg.iterations``, ``grg.status`` (index into ``grg.STATUS_NAMES``),
@@ -1215,9 +1303,6 @@ class AsmcController(_TwoLinkAsmc):
             *super().internal_names(), "grg.iterations", "grg.status",
             *(f"force_d.{a}" for a in m), *(f"activation_d.{a}" for a in m), *(f"fiber_length_d.{a}" for a in m),
         )
-
-    def internal_values(self) -> np.ndarray:
-        return self._z[self._internal_index]  # NaN before the first sample
 
     def metrics(self) -> Mapping[str, Any]:
         counts = self._acc[2:]

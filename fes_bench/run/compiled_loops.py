@@ -26,7 +26,7 @@ from typing import Callable
 import numpy as np
 
 from fes_bench.controllers.arm_canceller import arm_canceller_kernel
-from fes_bench.controllers.asmc import asmc_chain_kernel
+from fes_bench.controllers.asmc import asmc_chain_kernel, asmc_torque_kernel
 from fes_bench.controllers.base import full_state_layout
 from fes_bench.controllers.pid import pid_kernel
 from fes_bench.controllers.predictor import predictor_kernel
@@ -111,23 +111,25 @@ def full_observation(y, qpos, qvel, qadr, dadr, muscles, applied, k):
 
 
 #: The controller kernels ``controller_periods`` runs, by its first argument.
-KERNEL_PREDICTOR, KERNEL_PID, KERNEL_ARM_CANCELLER, KERNEL_ASMC = 0, 1, 2, 3
+KERNEL_PREDICTOR, KERNEL_PID, KERNEL_ARM_CANCELLER, KERNEL_ASMC, KERNEL_ASMC_TORQUE = 0, 1, 2, 3, 4
 
 
 @kernel
 def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
                       r, full_state, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
-                      addr, idx, params, state, torque, tremor_torque, h, t, out, limits, meas_log, qadr, qcols, sensor_ideal,
+                      addr, idx, params, state, torque, tremor_torque, command_torque, h, t, out, limits, meas_log, qadr,
+                      qcols, sensor_ideal,
                 sensor_every, sensor_delay, noise, quantum, has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints,
                 vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log, has_stim, stim, stimulated):
     """Periods ``k0, k0 + every, ... < k1`` of a run whose controller kernel is ``which``
     (``KERNEL_PREDICTOR``: ``predictor_kernel``, ``KERNEL_PID``: ``pid_kernel``,
-    ``KERNEL_ARM_CANCELLER``: ``arm_canceller_kernel``, ``KERNEL_ASMC``: ``asmc_chain_kernel``;
-    they share ``CompiledStep``'s signature).
+    ``KERNEL_ARM_CANCELLER``: ``arm_canceller_kernel``, ``KERNEL_ASMC``: ``asmc_chain_kernel``,
+    ``KERNEL_ASMC_TORQUE``: ``asmc_torque_kernel``; they share ``CompiledStep``'s signature).
 
     ``full_state`` is the kernel's ``CompiledStep.observes``: true for a full-state kernel, which
     gets ``full_observation`` for the measured angles and the rows of ``r`` are then
-    ``(r, rdot, rddot)``.
+    ``(r, rdot, rddot)``. ``command_torque``: the command is the motors' torque (a torque-driven
+    arm, ``combine_advance``).
 
     The sensor's arguments (``qcols``, the controlled joints' angle columns of ``out``, to
     ``quantum``) are ``AngleSensor.kernel_arguments``; the voluntary drive's (``has_vol`` to
@@ -158,14 +160,16 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
             pid_kernel(cstate, obs, applied_cmd, r[k], bool(True), ints, blob, acc)
         elif which == KERNEL_ARM_CANCELLER:
             arm_canceller_kernel(cstate, obs, applied_cmd, r[k], bool(True), ints, blob, acc)
-        else:
+        elif which == KERNEL_ASMC:
             asmc_chain_kernel(cstate, obs, applied_cmd, r[k], bool(True), ints, blob, acc)
+        else:
+            asmc_torque_kernel(cstate, obs, applied_cmd, r[k], bool(True), ints, blob, acc)
         cmd = cstate[command_index]
         if has_stim:  # the stimulator's period (Simulation.period's order: after the command)
             stimulator_period(k, n, stop, fes_excitation(mode, cmd, pos, neg)[1], *stim)
         status, steps, index, applied_cmd = combine_advance(
             mode, cmd, pos, neg, passive, vol_k, requested, applied, cmd_log, fes_log, k, stop, n,
-            addr, idx, params, state, torque, tremor_torque, bool(False), h, t, out, limits, y, meas_log,
+            addr, idx, params, state, torque, tremor_torque, command_torque, h, t, out, limits, y, meas_log,
             stimulated if has_stim else no_stimulation)
         if status != 0:
             return status, steps, index, k, t, applied_cmd
@@ -181,7 +185,8 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
 LOOPS: dict[Callable, Callable] = {predictor_kernel: functools.partial(controller_periods, KERNEL_PREDICTOR),
                                    pid_kernel: functools.partial(controller_periods, KERNEL_PID),
                                    arm_canceller_kernel: functools.partial(controller_periods, KERNEL_ARM_CANCELLER),
-                                   asmc_chain_kernel: functools.partial(controller_periods, KERNEL_ASMC)}
+                                   asmc_chain_kernel: functools.partial(controller_periods, KERNEL_ASMC),
+                                   asmc_torque_kernel: functools.partial(controller_periods, KERNEL_ASMC_TORQUE)}
 
 
 def compiled_loop(kernel: Callable) -> Callable | None:

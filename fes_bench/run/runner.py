@@ -207,7 +207,7 @@ class Simulation:
     is one loop of ``period(k)``: measure, command, drives, combine, advance, record.
 
     ``period`` is the only stepping path. When nothing in Python takes part in a period (the
-    controller offers a compiled step, no open-loop or torque input; the sensor, the voluntary
+    controller offers a compiled step, no open-loop input; the sensor, the voluntary
     drive and the stimulator are compiled kernels, and a full-state controller's observation is
     packed by the loop), every period after the first runs in the controller's compiled loop
     (``fes_bench.run.compiled_loops``): the same operations in the same order, compiled, so the
@@ -319,7 +319,7 @@ class Simulation:
                         self.meas_log, self.stimulated[:0])
         self.times = t.tolist()
         self.loop_load_s = 0.0  # loading the compiled loop, counted as set-up
-        self.compilable = self.open_loop_cmd is None and not motors
+        self.compilable = self.open_loop_cmd is None
         # the true angles' columns in ``out`` (after time), for the compiled loops' sensor
         self.qcols = 1 + jidx
 
@@ -402,7 +402,7 @@ class Simulation:
             (step.state, step.ints, step.blob, step.metrics, step.command_index, step.internal_index,
              self.internal_log, ref, full),
             (self.mode, self.pos, self.neg, self.passive, self.zeros_m, self.requested, self.applied, self.cmd_log,
-             self.fes_log, ka[0], ka[1], ka[2], ka[3], self.torque, self.tremor_torque, self.h),
+             self.fes_log, ka[0], ka[1], ka[2], ka[3], self.torque, self.tremor_torque, self.command_torque, self.h),
             (self.out, ka[5], self.meas_log, self.qadr_ctrl, self.qcols, *self.sensor.kernel_arguments(),
              *voluntary_arguments(self.drives.voluntary, len(self.engine.muscle_names), len(self.engine.joint_names)),
              self.engine._qadr, self.vol_log, *self._stimulator_arguments()), self.applied_cmd, self.report)
