@@ -61,14 +61,20 @@ Controllers (registered on import):
 
 * ``"asmc_torque"``: the joint moments (N m) of eq. 2.17 for a torque-driven arm; command
   kind ``"joint"`` with one entry per controlled joint, in newton-metres (not the
-  normalised [-1, 1] virtual commands of other joint-kind controllers).
+  normalised [-1, 1] virtual commands of other joint-kind controllers). One sample is
+  ``torque_period`` over a state vector, called by ``compute`` and, through ``compiled_step``
+  (``asmc_torque_kernel``), by the runner's compiled loop.
 * ``"asmc"``: the full chain of section 2.4.2 to six muscle excitations: ASMC moments,
   GRG force distribution (``grg``), backstepping levels 2-3 (``backstepping``) with the
   controller's own nominal Thelen muscles. Observes the full state. When the GRG reports
   the moments infeasible the adaptive gains are held for that sample (anti-windup, not in
   the text: k_hat would otherwise grow on an error the muscles cannot remove). One sample
-  runs as a single compiled call (``chain_kernel``) of the same kernels as ``asmc_step``,
-  ``ForceDistribution.solve`` and ``BacksteppingLaw.step``.
+  runs as a single compiled call (``chain_period`` around ``chain_kernel``) of the same kernels
+  as ``asmc_step``, ``ForceDistribution.solve`` and ``BacksteppingLaw.step``, over a state
+  vector. ``compute`` calls it with the nominal geometry from ``MomentArms.at``; through
+  ``compiled_step`` the runner's compiled loop calls ``asmc_chain_kernel``, which evaluates the
+  same geometry with MuJoCo's C functions (``fes_bench.plant.moment_arms``) and then
+  ``chain_period``: the two paths give identical results bit for bit.
 
 Both controllers also drive an arm with one of the two joints locked
 (``context.locked_joints``, e.g. the shoulder of the elbow protocols): the ASMC then
@@ -86,6 +92,7 @@ from typing import Any, Callable, ClassVar, Literal, Mapping, Sequence, Union
 import numpy as np
 from numpy.typing import ArrayLike
 
+from arm_models.arm26 import MomentArms
 from muscles import Thelen2003Properties
 from muscles.jit import kernel
 
@@ -98,15 +105,18 @@ from fes_bench.controllers.backstepping import (
 )
 from fes_bench.controllers.base import (
     OBSERVES_FULL_STATE,
+    CompiledStep,
     Controller,
     ControllerContext,
     Observation,
     ReferenceSample,
+    full_state_layout,
     register_controller,
 )
 from fes_bench.controllers.grg import DIRECTIONS, STATUS_INFEASIBLE, STATUS_NAMES, ForceDistribution, grg_kernel, solve_small
 from fes_bench.protocol.schema import to_plain
 from fes_bench.controllers.two_link import TABLE_2_1_NOMINAL, TABLE_2_1_PHYSICAL, TwoLinkParameters, _reduced_drift_and_gain
+from fes_bench.plant.moment_arms import moment_arm_arguments, moment_arms_kernel
 
 DEG = math.pi / 180.0
 #: Where the chain's nominal muscles take their fiber lengths from: the measured fiber
@@ -525,6 +535,200 @@ def chain_kernel(
     return u, s, k_new, big_new, d_new, u_next, fallback, status, forces, iterations
 
 
+# --------------------------------------------------------------------------- the compiled periods
+# Both controllers keep their state in one vector and their constants in ``ints`` / ``blob``, in one
+# layout (the torque controller's chain parts are empty). ``ints``: a header, the state vector's and
+# the constants' part offsets, the controlled joints' indices, then the nominal geometry's
+# arguments (``moment_arm_arguments``; none for the torque controller or moment arms given as a
+# Python callable).
+#: Header: n controlled model joints, the lengths of Observation.q and .q_all, the state's
+#: identity flag (q_all is (shoulder, elbow)), dead_zone; the chain's: M muscles, the muscle
+#: parameters' columns, isometric force bounds, GRG iteration cap and direction, anti-windup, the
+#: fiber state from the tendon forces (0 for the torque controller).
+(_I_N, _I_NY, _I_NJ, _I_IDENTITY, _I_DEAD_ZONE, _I_M, _I_NPARAM, _I_ISOMETRIC, _I_MAX_ITERATIONS, _I_DIRECTION,
+ _I_ANTI_WINDUP, _I_FROM_FORCE) = range(12)
+#: The state vector's parts, in order: k_hat (n), K_hat (n x n), u_prev (n), d_hat (n), the record
+#: (``internal_names``), the command; the chain's: the previous desired forces (M), desired
+#: activations (M), started (1).
+_Z_K, _Z_BIG_K, _Z_U_PREV, _Z_D_HAT, _Z_RECORD, _Z_COMMAND, _Z_F_PREV, _Z_A_D, _Z_STARTED = range(9)
+#: The constants' parts, in order: the nominal arm (``TwoLinkParameters.packed``), the gains
+#: (``AsmcGains.packed``, n x 10), K_hat's bounds (n x n each), the locked posture (2, model
+#: order), dt; the chain's: the nominal muscles' parameters (M x P), the GRG's force bounds (M each)
+#: and weights (M x M each), the backstepping gains (M x 4), force tolerance and cross coupling.
+(_B_ARM, _B_GAINS, _B_BIG_K_MIN, _B_BIG_K_MAX, _B_Q_LOCKED, _B_DT, _B_PARAMS, _B_F_MIN, _B_F_MAX, _B_W1, _B_W2,
+ _B_BS, _B_CHAIN) = range(13)
+_Z_PARTS, _B_PARTS = 9, 13
+_I_Z = 12  # the state's part starts, then its end
+_I_B = _I_Z + _Z_PARTS + 1  # the constants' part starts, then their end
+_I_INDEX = _I_B + _B_PARTS + 1  # the controlled joints' model indices, q_all indices, reference indices (n each)
+
+
+def _packed(parts: Sequence[ArrayLike]) -> tuple[np.ndarray, np.ndarray]:
+    """The parts flattened (C order) end to end, and their starts with the end (int64)."""
+    flat = [np.ravel(np.asarray(a, dtype=np.float64)) for a in parts]
+    return np.concatenate(flat), np.cumsum([0] + [a.size for a in flat]).astype(np.int64)
+
+
+@kernel
+def _model_sample(y: np.ndarray, ref: np.ndarray, ints: np.ndarray, blob: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(q, qd, r, rd, rdd)`` of a full-state ``y`` and ``ref`` (``CompiledStep``): both model
+    joints' angles and speeds (2,) (``_TwoLinkAsmc._state``: a locked joint at its angle, speed 0)
+    and the controlled joints' reference (n,) in model order."""
+    n, ny, nj = ints[_I_N], ints[_I_NY], ints[_I_NJ]
+    layout = full_state_layout(ny, nj, 0)  # q_all and qdot_all precede the muscles' entries
+    o_q, o_qd = layout[1], layout[2]
+    free = ints[_I_INDEX:_I_INDEX + n]
+    state_index = ints[_I_INDEX + n:_I_INDEX + 2 * n]
+    ref_index = ints[_I_INDEX + 2 * n:_I_INDEX + 3 * n]
+    if ints[_I_IDENTITY] != 0:
+        q = y[o_q:o_q + 2].copy()
+        qd = y[o_qd:o_qd + 2].copy()
+    else:
+        b = ints[_I_B + _B_Q_LOCKED]
+        q = blob[b:b + 2].copy()
+        qd = np.zeros(2)
+        for j in range(n):
+            q[free[j]] = y[o_q + state_index[j]]
+            qd[free[j]] = y[o_qd + state_index[j]]
+    r = np.empty(n)
+    rd = np.empty(n)
+    rdd = np.empty(n)
+    for j in range(n):
+        r[j] = ref[ref_index[j]]
+        rd[j] = ref[ny + ref_index[j]]
+        rdd[j] = ref[2 * ny + ref_index[j]]
+    return q, qd, r, rd, rdd
+
+
+@kernel
+def torque_period(z: np.ndarray, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray,
+                  ints: np.ndarray, blob: np.ndarray) -> None:
+    """One sample of ``AsmcTorqueController`` on its state vector ``z`` (advanced in place):
+    ``two_link.reduced_drift_and_gain`` at ``q``, ``qd`` (2,) rad, rad/s (both model joints), then
+    ``asmc_step`` on the reference ``r``, ``rd``, ``rdd`` (n,) in model order; the joint moments
+    (N m) at the command's entries of the controlled joints (``context.joints`` order), zero
+    elsewhere."""
+    n = ints[_I_N]
+    zo = ints[_I_Z:_I_Z + _Z_PARTS + 1]
+    bo = ints[_I_B:_I_B + _B_PARTS + 1]
+    free = ints[_I_INDEX:_I_INDEX + n]
+    ref_index = ints[_I_INDEX + 2 * n:_I_INDEX + 3 * n]
+    f, g = _reduced_drift_and_gain(blob[bo[_B_ARM]:bo[_B_ARM + 1]], q, qd, free)
+    e = np.empty(n)
+    edot = np.empty(n)
+    for j in range(n):
+        e[j] = q[free[j]] - r[j]
+        edot[j] = qd[free[j]] - rd[j]
+    u, s, k_new, big_new, d_new, fallback = _asmc_update(
+        f, g, e, edot, rdd, blob[bo[_B_GAINS]:bo[_B_GAINS + 1]].reshape((n, 10)),
+        blob[bo[_B_BIG_K_MIN]:bo[_B_BIG_K_MIN + 1]].reshape((n, n)),
+        blob[bo[_B_BIG_K_MAX]:bo[_B_BIG_K_MAX + 1]].reshape((n, n)), z[zo[_Z_K]:zo[_Z_K + 1]],
+        z[zo[_Z_BIG_K]:zo[_Z_BIG_K + 1]].reshape((n, n)), z[zo[_Z_U_PREV]:zo[_Z_U_PREV + 1]],
+        z[zo[_Z_D_HAT]:zo[_Z_D_HAT + 1]], ints[_I_DEAD_ZONE] != 0, blob[bo[_B_DT]],
+    )
+    rec = zo[_Z_RECORD]  # s, tau, k_hat, K_hat (row-major), d_hat, fallback
+    for j in range(n):
+        z[zo[_Z_K] + j] = k_new[j]
+        z[zo[_Z_U_PREV] + j] = u[j]
+        z[zo[_Z_D_HAT] + j] = d_new[j]
+        z[rec + j] = s[j]
+        z[rec + n + j] = u[j]
+        z[rec + 2 * n + j] = k_new[j]
+        z[rec + 3 * n + n * n + j] = d_new[j]
+        for k in range(n):
+            z[zo[_Z_BIG_K] + j * n + k] = big_new[j, k]
+            z[rec + 3 * n + j * n + k] = big_new[j, k]
+    z[rec + 4 * n + n * n] = 1.0 if fallback else 0.0
+    for c in range(zo[_Z_COMMAND], zo[_Z_COMMAND + 1]):
+        z[c] = 0.0
+    for j in range(n):
+        z[zo[_Z_COMMAND] + ref_index[j]] = u[j]
+
+
+@kernel
+def asmc_torque_kernel(z: np.ndarray, y: np.ndarray, applied: np.ndarray, ref: np.ndarray, integrate: bool,
+                       ints: np.ndarray, blob: np.ndarray, acc: np.ndarray) -> None:
+    """One controller period of ``AsmcTorqueController`` (``CompiledStep``'s signature, full-state
+    ``y`` and ``ref``; ``applied``, ``integrate`` and ``acc`` unused): ``_model_sample``, then
+    ``torque_period``."""
+    q, qd, r, rd, rdd = _model_sample(y, ref, ints, blob)
+    torque_period(z, q, qd, r, rd, rdd, ints, blob)
+
+
+@kernel
+def chain_period(
+    z: np.ndarray, q: np.ndarray, qd: np.ndarray, lmt: np.ndarray, arms: np.ndarray, lf: np.ndarray,
+    act: np.ndarray, force: np.ndarray, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray, ints: np.ndarray,
+    blob: np.ndarray, acc: np.ndarray,
+) -> None:
+    """One sample of ``AsmcController`` on its state vector ``z`` (advanced in place).
+
+    ``q``, ``qd`` (2,) rad, rad/s: both model joints (a locked one at its angle, speed 0);
+    ``lmt`` (M,) m, ``arms`` (M, 2) m the nominal geometry there; ``lf`` (M,) m, ``act`` (M,),
+    ``force`` (M,) N the measured fiber lengths, activations and tendon forces; ``r``, ``rd``,
+    ``rdd`` (n,) the controlled joints' reference in model order. The fiber state (measured, or
+    ``fiber_length_from_force``), then ``chain_kernel``; ``acc`` counts the GRG's iterations (sum,
+    max) and its statuses (``STATUS_NAMES`` order from ``acc[2]``).
+    """
+    n, m, p = ints[_I_N], ints[_I_M], ints[_I_NPARAM]
+    zo = ints[_I_Z:_I_Z + _Z_PARTS + 1]
+    bo = ints[_I_B:_I_B + _B_PARTS + 1]
+    free = ints[_I_INDEX:_I_INDEX + n]
+    params = blob[bo[_B_PARAMS]:bo[_B_PARAMS + 1]].reshape((m, p))
+    fiber = lf
+    if ints[_I_FROM_FORCE] != 0:
+        fiber = np.empty(m)
+        fiber_length_from_force(params, force, lmt, lf, fiber)
+    sc = bo[_B_CHAIN]
+    bs_out = np.empty((m, 6))
+    flags = np.empty(m, dtype=np.int64)
+    u, s, k_new, big_new, d_new, u_next, fallback, status, forces, iterations = chain_kernel(
+        blob[bo[_B_ARM]:bo[_B_ARM + 1]], q, qd, free, r, rd, rdd, blob[bo[_B_GAINS]:bo[_B_GAINS + 1]].reshape((n, 10)),
+        blob[bo[_B_BIG_K_MIN]:bo[_B_BIG_K_MIN + 1]].reshape((n, n)),
+        blob[bo[_B_BIG_K_MAX]:bo[_B_BIG_K_MAX + 1]].reshape((n, n)), ints[_I_DEAD_ZONE] != 0,
+        z[zo[_Z_K]:zo[_Z_K + 1]], z[zo[_Z_BIG_K]:zo[_Z_BIG_K + 1]].reshape((n, n)),
+        z[zo[_Z_U_PREV]:zo[_Z_U_PREV + 1]], z[zo[_Z_D_HAT]:zo[_Z_D_HAT + 1]], arms, lmt, fiber, act, params,
+        blob[bo[_B_F_MIN]:bo[_B_F_MIN + 1]], blob[bo[_B_F_MAX]:bo[_B_F_MAX + 1]], ints[_I_ISOMETRIC] != 0,
+        blob[bo[_B_W1]:bo[_B_W1 + 1]].reshape((m, m)), blob[bo[_B_W2]:bo[_B_W2 + 1]].reshape((m, m)), blob[sc],
+        ints[_I_MAX_ITERATIONS], ints[_I_DIRECTION], z[zo[_Z_F_PREV]:zo[_Z_F_PREV + 1]],
+        blob[bo[_B_BS]:bo[_B_BS + 1]].reshape((m, 4)), blob[sc + 1], z[zo[_Z_A_D]:zo[_Z_A_D + 1]],
+        z[zo[_Z_STARTED]] != 0.0, ints[_I_ANTI_WINDUP] != 0, blob[bo[_B_DT]], bs_out, flags,
+        z[zo[_Z_RECORD]:zo[_Z_RECORD + 1]],
+    )
+    for j in range(n):
+        z[zo[_Z_K] + j] = k_new[j]
+        z[zo[_Z_U_PREV] + j] = u_next[j]
+        z[zo[_Z_D_HAT] + j] = d_new[j]
+        for k in range(n):
+            z[zo[_Z_BIG_K] + j * n + k] = big_new[j, k]
+    for i in range(m):
+        z[zo[_Z_F_PREV] + i] = forces[i]
+        z[zo[_Z_A_D] + i] = bs_out[i, 1]
+        z[zo[_Z_COMMAND] + i] = bs_out[i, 0]
+    z[zo[_Z_STARTED]] = 1.0
+    acc[0] += iterations
+    acc[1] = max(acc[1], iterations)
+    acc[2 + status] += 1.0
+
+
+@kernel
+def asmc_chain_kernel(z: np.ndarray, y: np.ndarray, applied: np.ndarray, ref: np.ndarray, integrate: bool,
+                      ints: np.ndarray, blob: np.ndarray, acc: np.ndarray) -> None:
+    """One controller period of ``AsmcController`` (``CompiledStep``'s signature, full-state ``y``
+    and ``ref``; ``applied`` and ``integrate`` unused): ``_model_sample``, the nominal geometry
+    there (``moment_arms_kernel``), then ``chain_period``."""
+    n, m, ny, nj = ints[_I_N], ints[_I_M], ints[_I_NY], ints[_I_NJ]
+    layout = full_state_layout(ny, nj, m)
+    o_act, o_lf, o_force = layout[3], layout[4], layout[5]
+    q, qd, r, rd, rdd = _model_sample(y, ref, ints, blob)
+    lmt = np.empty(m)
+    arms = np.empty((m, 2))
+    moment_arms_kernel(ints[_I_INDEX + 3 * n:], q, lmt, arms)
+    chain_period(z, q, qd, lmt, arms, y[o_lf:o_lf + m].copy(), y[o_act:o_act + m].copy(),
+                 y[o_force:o_force + m].copy(), r, rd, rdd, ints, blob, acc)
+
+
 # --------------------------------------------------------------------------- wrappers
 _ARM26_SHOULDER = "r_shoulder_elev"
 _ARM26_ELBOW = "r_elbow_flex"
@@ -788,6 +992,59 @@ class _TwoLinkAsmc(Controller):
             )
         return arr[self._ref_index].astype(float)
 
+    # ------------------------------------------------------------- the state vector
+    def _setup_vectors(self, context: ControllerContext, *, n_commands: int,
+                       chain_header: Sequence[int] = (0,) * 7, chain_constants: Sequence[ArrayLike] = ((),) * 7,
+                       n_muscles: int = 0, geometry: np.ndarray | None = None) -> None:
+        """The state vector ``_z`` (parts ``_Z_*``: the chain's of ``n_muscles``), the constants
+        ``_ints`` (``chain_header`` after the ASMC's, ``geometry``: ``moment_arm_arguments``) and
+        ``_blob`` (``chain_constants`` after the ASMC's), read-only as the other compiled
+        controllers' (the compiled loop then compiles once for all of them), and the GRG's counters
+        ``_acc``."""
+        nj, m = len(self.model_joints), n_muscles
+        self._z, self._zo = _packed([np.zeros(nj), np.zeros((nj, nj)), np.zeros(nj), np.zeros(nj),
+                                     np.full(len(self.internal_names()), np.nan), np.zeros(n_commands), np.zeros(m),
+                                     np.zeros(m), np.zeros(1 if m else 0)])
+        gains = self.gains
+        self._blob, b_offsets = _packed([self.arm.packed, gains.packed, gains.big_k_min, gains.big_k_max,
+                                         self._q_locked, [self.dt], *chain_constants])
+        header = [nj, len(context.joints), len(self.free_joints), self._state_identity, gains.dead_zone, *chain_header]
+        self._ints = np.concatenate([
+            np.array(header, dtype=np.int64), self._zo, b_offsets, np.asarray(self._free_model, dtype=np.int64),
+            np.asarray(self._state_index, dtype=np.int64), np.asarray(self._ref_index, dtype=np.int64),
+            geometry if geometry is not None else np.zeros(0, dtype=np.int64),
+        ])
+        self._blob.setflags(write=False)
+        self._ints.setflags(write=False)
+        self._acc = np.zeros(2 + len(STATUS_NAMES))  # the chain's GRG: iterations' sum and max, count per status
+        self._internal_index = np.arange(self._zo[_Z_RECORD], self._zo[_Z_RECORD + 1], dtype=np.int64)
+        self._command_index = np.arange(self._zo[_Z_COMMAND], self._zo[_Z_COMMAND + 1], dtype=np.int64)
+
+    def _part(self, which: int) -> np.ndarray:
+        """Part ``which`` (``_Z_*``) of the state vector (a view)."""
+        return self._z[self._zo[which]:self._zo[which + 1]]
+
+    def _store(self) -> None:
+        """``asmc_state`` into the state vector."""
+        st = self.asmc_state
+        for which, value in ((_Z_K, st.k_hat), (_Z_BIG_K, st.big_k_hat), (_Z_U_PREV, st.u_prev), (_Z_D_HAT, st.d_hat)):
+            self._part(which)[:] = np.ravel(value)
+
+    def _load(self) -> None:
+        """``asmc_state`` and the last output from the state vector, after a sample (``compute`` or
+        the compiled loop's ``finish``)."""
+        nj = len(self.model_joints)
+        self.asmc_state = AsmcState(self._part(_Z_K).copy(), self._part(_Z_BIG_K).reshape(nj, nj).copy(),
+                                    self._part(_Z_U_PREV).copy(), self._part(_Z_D_HAT).copy())
+        record = self._part(_Z_RECORD)  # s, tau, k_hat, K_hat, d_hat, fallback, ...
+        self._last = AsmcOutput(record[nj:2 * nj].copy(), record[:nj].copy(), self.asmc_state,
+                                bool(record[4 * nj + nj * nj]))
+
+    def _compiled_step(self, kernel: Callable[..., None]) -> CompiledStep:
+        """``kernel`` over the state vector (the runner's compiled loop, full-state observation)."""
+        return CompiledStep(kernel, self._z, self._ints, self._blob, self._acc, self._command_index,
+                            self._internal_index, lambda t: self._load(), observes=OBSERVES_FULL_STATE)
+
     # ------------------------------------------------------------- the ASMC layer
     def reset(self, obs: Observation, ref: ReferenceSample) -> None:
         self.asmc_state = self.gains.project(
@@ -795,6 +1052,9 @@ class _TwoLinkAsmc(Controller):
                       np.zeros(len(self.model_joints)))
         )
         self._last = None
+        self._store()
+        self._part(_Z_RECORD)[:] = np.nan
+        self._acc[:] = 0.0
 
     def _state(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
         """(q, qd) of both model joints (shoulder, elbow), a locked one at its angle, speed 0."""
@@ -808,15 +1068,6 @@ class _TwoLinkAsmc(Controller):
         qd[self._free_model] = obs.qdot_all[self._state_index]
         return q, qd
 
-    def _asmc(self, q: np.ndarray, qd: np.ndarray, ref: ReferenceSample) -> "AsmcOutput":
-        i, free = self._ref_index, self._free_model
-        f, g = _reduced_drift_and_gain(self.arm.packed, q, qd, free)
-        out = asmc_step(self.gains, self.asmc_state, f, g, q[free] - ref.r[i], qd[free] - ref.rdot[i], ref.rddot[i],
-                        self.dt)
-        self.asmc_state = out.state
-        self._g = g
-        return out
-
     def internal_names(self) -> tuple[str, ...]:
         """``s.<joint>``, ``tau.<joint>`` (N m), ``k_hat.<joint>``, ``big_k_hat.<joint>.<joint>``,
         ``d_hat.<joint>`` (rad/s^2), ``fallback`` (1 when eq. 2.10 had no consistent solution),
@@ -828,11 +1079,7 @@ class _TwoLinkAsmc(Controller):
         )
 
     def internal_values(self) -> np.ndarray:
-        if self._last is None:
-            return np.full(len(self.internal_names()), np.nan)
-        st = self.asmc_state
-        return np.concatenate((self._last.s, self._last.u, st.k_hat, st.big_k_hat.ravel(), st.d_hat,
-                               (float(self._last.fallback),)))
+        return self._z[self._internal_index]  # NaN before the first sample
 
     def internals(self) -> Mapping[str, float]:
         return dict(zip(self.internal_names(), self.internal_values().tolist()))
@@ -862,13 +1109,18 @@ class AsmcTorqueController(_TwoLinkAsmc):
         params = _given(params)
         _check_keys(self.name, params, self._ASMC_KEYS)
         super().__init__(params, context)
+        self._setup_vectors(context, n_commands=len(context.joints))
 
     def compute(self, obs: Observation, ref: ReferenceSample) -> np.ndarray:
         q, qd = self._state(obs)
-        self._last = self._asmc(q, qd, ref)
-        command = np.zeros(len(self.context.joints))
-        command[self._ref_index] = self._last.u
-        return command
+        i = self._ref_index
+        torque_period(self._z, q, qd, ref.r[i], ref.rdot[i], ref.rddot[i], self._ints, self._blob)
+        self._load()
+        return self._z[self._command_index]
+
+    def compiled_step(self) -> CompiledStep | None:
+        """``asmc_torque_kernel`` over the state vector (the runner's compiled loop)."""
+        return self._compiled_step(asmc_torque_kernel)
 
 def _arm26_muscle_properties(names: Sequence[str]) -> list[Thelen2003Properties]:
     from importlib.resources import files
@@ -974,24 +1226,37 @@ class AsmcController(_TwoLinkAsmc):
         self._n_muscles = n
         self.bs_state = self.law.initial_state()
         self.f_prev = np.zeros(n)
-        self._grg_iterations: list[int] = []
-        self._grg_status = np.zeros(len(STATUS_NAMES), dtype=np.int64)
-        self._bs_gains = np.ascontiguousarray(np.column_stack([
-            self.law.fiber_length_gain, self.law.fiber_length_boundary, self.law.activation_gain,
-            self.law.activation_boundary,
-        ]))
-        self._last_status = -1
-        self._last_bs = None
-        # the compiled step's constant arguments, gathered once (a 1 kHz loop pays per lookup)
-        dist, law, gains = self.distribution, self.law, self.gains
-        self._arm_packed = self.arm.packed
-        self._gain_args = (gains.packed, gains.big_k_min, gains.big_k_max, gains.dead_zone)
-        self._grg_args = (law.muscles.params, dist.f_min, dist.f_max, self._isometric_bounds, dist.w1, dist.w2,
-                          dist.force_tolerance, dist.max_iterations, DIRECTIONS[dist.direction])
-        self._bs_args = (self._bs_gains, law.cross_coupling)
-        self._ref_identity = bool(np.array_equal(self._ref_index, np.arange(len(context.joints))))
-        self._flags = np.empty(n, dtype=np.int64)
-        self._record = np.full(len(self.internal_names()), np.nan)
+        self._setup_chain_vectors(context)
+
+    def _setup_chain_vectors(self, context: ControllerContext) -> None:
+        """``_setup_vectors`` with the chain's settings and constants (``_I_M`` .., ``_B_PARAMS`` ..)
+        and, when the moment arms are a ``MomentArms``' own ``at``, its compiled twin's arguments."""
+        law, dist, m = self.law, self.distribution, self._n_muscles
+        geometry = getattr(self.moment_arms, "__self__", None)
+        self._geometry = (geometry if isinstance(geometry, MomentArms)
+                          and getattr(self.moment_arms, "__func__", None) is MomentArms.at else None)
+        self._setup_vectors(
+            context, n_commands=m, n_muscles=m,
+            chain_header=(m, law.muscles.params.shape[1], self._isometric_bounds, dist.max_iterations,
+                          DIRECTIONS[dist.direction], self._anti_windup, self._fiber_state == "tendon_force"),
+            chain_constants=(law.muscles.params, dist.f_min, dist.f_max, dist.w1, dist.w2,
+                             np.column_stack([law.fiber_length_gain, law.fiber_length_boundary, law.activation_gain,
+                                              law.activation_boundary]),
+                             [dist.force_tolerance, law.cross_coupling]),
+            geometry=moment_arm_arguments(self._geometry) if self._geometry is not None else None,
+        )
+
+    def _store(self) -> None:
+        """``asmc_state``, ``bs_state`` and ``f_prev`` into the state vector."""
+        super()._store()
+        bs = self.bs_state
+        for which, value in ((_Z_F_PREV, self.f_prev), (_Z_A_D, bs.a_d), (_Z_STARTED, float(bs.started))):
+            self._part(which)[:] = np.ravel(value)
+
+    def _load(self) -> None:
+        super()._load()
+        self.f_prev = self._part(_Z_F_PREV).copy()
+        self.bs_state = BacksteppingState(self.f_prev.copy(), self._part(_Z_A_D).copy(), bool(self._part(_Z_STARTED)[0]))
 
     def _moment_arm_function(self, context: ControllerContext) -> MomentArmFunction:
         fn = context.extras.get("moment_arms")
@@ -999,13 +1264,6 @@ class AsmcController(_TwoLinkAsmc):
             if not callable(fn):
                 raise ValueError("controller 'asmc': context.extras['moment_arms'] must be callable q_all -> (lengths, arms)")
             return fn
-        try:
-            from arm_models.arm26 import MomentArms  # type: ignore[import-not-found]
-        except ImportError:
-            raise ValueError(
-                "controller 'asmc': no moment arms; pass context.extras['moment_arms'] "
-                "(arm_models.arm26.MomentArms is not available)"
-            ) from None
         return MomentArms(context.nominal).at
 
     def reset(self, obs: Observation, ref: ReferenceSample) -> None:
@@ -1013,47 +1271,29 @@ class AsmcController(_TwoLinkAsmc):
         self.bs_state = self.law.initial_state()
         self.f_prev = (np.clip(obs.tendon_force, self.distribution.f_min, self.distribution.f_max)
                        if obs.tendon_force is not None else np.zeros(self._n_muscles))
-        self._grg_iterations = []
-        self._grg_status[:] = 0
-        self._last_status = -1
-        self._last_bs = None
+        self._store()
 
     def compute(self, obs: Observation, ref: ReferenceSample) -> np.ndarray:
         if obs.activation is None or obs.fiber_length is None:
             raise ValueError("controller 'asmc' observes the full state; Observation.activation/fiber_length are missing")
+        if self._fiber_state == "tendon_force" and obs.tendon_force is None:
+            raise ValueError("controller 'asmc': fiber_state 'tendon_force' needs Observation.tendon_force")
         q, qd = self._state(obs)
         lmt, arms = self.moment_arms(q)
-        st, bs = self.asmc_state, self.bs_state
+        i = self._ref_index
         lf = np.ascontiguousarray(obs.fiber_length, dtype=float)
-        if self._fiber_state == "tendon_force":
-            if obs.tendon_force is None:
-                raise ValueError("controller 'asmc': fiber_state 'tendon_force' needs Observation.tendon_force")
-            measured, lf = lf, np.empty(self._n_muscles)
-            fiber_length_from_force(self.law.muscles.params, np.ascontiguousarray(obs.tendon_force, dtype=float),
-                                    np.ascontiguousarray(lmt, dtype=float), measured, lf)
-        if self._ref_identity:
-            r, rd, rdd = ref.r, ref.rdot, ref.rddot
-        else:
-            i = self._ref_index
-            r, rd, rdd = ref.r[i], ref.rdot[i], ref.rddot[i]
-        bs_out = np.empty((self._n_muscles, 6))
-        u, s, k_new, big_new, d_new, u_next, fallback, status, forces, iterations = chain_kernel(
-            self._arm_packed, q, qd, self._free_model, r, rd, rdd, *self._gain_args,
-            st.k_hat, st.big_k_hat, st.u_prev, st.d_hat,
-            np.ascontiguousarray(arms, dtype=float), np.ascontiguousarray(lmt, dtype=float),
-            lf, np.ascontiguousarray(obs.activation, dtype=float), *self._grg_args,
-            self.f_prev, *self._bs_args, bs.a_d, bs.started, self._anti_windup, self.dt,
-            bs_out, self._flags, self._record,
-        )
-        self.asmc_state = AsmcState(k_new, big_new, u_next, d_new)
-        self._last = AsmcOutput(u, s, self.asmc_state, bool(fallback))
-        self.bs_state = BacksteppingState(forces, bs_out[:, 1].copy(), True)
-        self.f_prev = forces
-        self._grg_status[status] += 1
-        self._grg_iterations.append(int(iterations))
-        self._last_status = int(status)
-        self._last_bs = bs_out
-        return bs_out[:, 0].copy()
+        force = lf if obs.tendon_force is None else np.ascontiguousarray(obs.tendon_force, dtype=float)  # unread then
+        chain_period(self._z, q, qd, np.ascontiguousarray(lmt, dtype=float), np.ascontiguousarray(arms, dtype=float),
+                     lf, np.ascontiguousarray(obs.activation, dtype=float), force, ref.r[i], ref.rdot[i],
+                     ref.rddot[i], self._ints, self._blob, self._acc)
+        self._load()
+        return self._z[self._command_index]
+
+    def compiled_step(self) -> CompiledStep | None:
+        """``asmc_chain_kernel`` over the state vector (the runner's compiled loop, full-state
+        observation); ``None`` when the moment arms are a Python callable (``context.extras``)
+        rather than a ``MomentArms``' own ``at``."""
+        return None if self._geometry is None else self._compiled_step(asmc_chain_kernel)
 
     def internal_names(self) -> tuple[str, ...]:
         """The ASMC's, then ``grg.iterations``, ``grg.status`` (index into ``grg.STATUS_NAMES``),
@@ -1064,15 +1304,11 @@ class AsmcController(_TwoLinkAsmc):
             *(f"force_d.{a}" for a in m), *(f"activation_d.{a}" for a in m), *(f"fiber_length_d.{a}" for a in m),
         )
 
-    def internal_values(self) -> np.ndarray:
-        if self._last_bs is None:
-            return np.full(len(self.internal_names()), np.nan)
-        return self._record.copy()  # filled by the compiled chain step
-
     def metrics(self) -> Mapping[str, Any]:
-        its = np.asarray(self._grg_iterations, dtype=float)
+        counts = self._acc[2:]
+        samples = counts.sum()  # integers: exact
         return {
-            "grg_mean_iterations": float(its.mean()) if its.size else 0.0,
-            "grg_max_iterations": int(its.max()) if its.size else 0,
-            "grg_status_counts": {name: int(c) for name, c in zip(STATUS_NAMES, self._grg_status)},
+            "grg_mean_iterations": float(self._acc[0] / samples) if samples else 0.0,
+            "grg_max_iterations": int(self._acc[1]),
+            "grg_status_counts": {name: int(c) for name, c in zip(STATUS_NAMES, counts)},
         }
