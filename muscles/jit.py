@@ -199,6 +199,16 @@ def kernel(fn: F | None = None, *, parallel: bool = False):
             _config.CACHE_LOCATOR_CLASSES = saved
 
 
+def inline_kernel(fn: F) -> F:
+    """Compile ``fn`` with numba to be inlined into every compiled caller (``inline="always"``,
+    not cached on its own: each caller's cache holds it). Inlined with constant arguments, its
+    branches on them are pruned before typing, so a caller compiles only the branch it takes.
+    ``fn`` itself without numba."""
+    if _numba is None:
+        return fn
+    return _numba.njit(inline="always", nogil=True, fastmath=False)(fn)  # type: ignore[return-value]
+
+
 def invalidate_stale_caches(cache_dirs: list[str], sources: list[str], prefix: str = "",
                             stamp_name: str = "numba-sources.sha256") -> None:
     """Drop numba's on-disk caches in ``cache_dirs`` when any of ``sources`` changed.

@@ -10,16 +10,18 @@ the protocol has a voluntary drive), builds a full-state kernel's observation ve
 the engine clock and the internals' rows -- the operations of the runner's Python loop, in the
 same order, so the results are identical bit for bit.
 
-The loop is one module-level function that calls the kernels by name, chosen by an integer:
-numba caches such a function on disk, while a closure over a kernel would be recompiled in every
-process (the closure's cell, a dispatcher, pickles differently each time, so the cache key never
-matches). A new compiled controller adds its kernel's branch and its ``LOOPS`` entry; without
-one, it runs in the Python loop.
+The loop's body is written once (``_periods``), over the arguments as one tuple, and calls the
+kernels by name, chosen by an integer. Each controller kernel has its own module-level loop
+(``predictor_periods``, ...) that inlines the body with its constant: the other kernels' branches
+are pruned before typing, so a run compiles only its own controller's kernel (a cold start of a
+predictor run no longer compiles the ASMC chain), and numba caches each loop on disk. A closure
+over a kernel would be recompiled in every process instead (the closure's cell, a dispatcher,
+pickles differently each time, so the cache key never matches). A new compiled controller adds
+its kernel's branch, its loop and its ``LOOPS`` entry; without one, it runs in the Python loop.
 """
 
 from __future__ import annotations
 
-import functools
 import os as _os
 from typing import Callable
 
@@ -36,7 +38,7 @@ from fes_bench.plant.engine import state_views as _engine_views
 from fes_bench.plant.sensors import measure_kernel, sample_source
 from fes_bench.run.kernels import combine_advance, stimulator_input
 from fes_bench.stimulation.kernel import stimulator_period
-from muscles.jit import invalidate_stale_caches, kernel
+from muscles.jit import inline_kernel, invalidate_stale_caches, kernel
 
 _HERE = _os.path.dirname(_os.path.abspath(__file__))
 # The loops inline the voluntary drive's kernel, which ``fes_bench.run.kernels``' fingerprint
@@ -110,19 +112,15 @@ def full_observation(y, qpos, qvel, qadr, dadr, muscles, applied, k):
     return obs
 
 
-#: The controller kernels ``controller_periods`` runs, by its first argument.
+#: The controller kernels ``_periods`` runs, by its first argument.
 KERNEL_PREDICTOR, KERNEL_PID, KERNEL_ARM_CANCELLER, KERNEL_ASMC, KERNEL_ASMC_TORQUE = 0, 1, 2, 3, 4
 
 
-@kernel
-def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log,
-                      r, full_state, applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log,
-                      addr, idx, params, state, torque, tremor_torque, command_torque, h, t, out, limits, meas_log, qadr,
-                      qcols, sensor_ideal,
-                sensor_every, sensor_delay, noise, quantum, has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints,
-                vol_blob, vol_prev_k, vol_y_prev, vol_dy, qadr_all, vol_log, has_stim, stim, stimulated):
-    """Periods ``k0, k0 + every, ... < k1`` of a run whose controller kernel is ``which``
-    (``KERNEL_PREDICTOR``: ``predictor_kernel``, ``KERNEL_PID``: ``pid_kernel``,
+@inline_kernel
+def _periods(which, args):
+    """Periods ``k0, k0 + every, ... < k1`` of a run whose controller kernel is ``which``, the
+    arguments ``args`` the tuple ``(k0, k1, every, nsteps, cstate, ..., stimulated)`` unpacked
+    below (``KERNEL_PREDICTOR``: ``predictor_kernel``, ``KERNEL_PID``: ``pid_kernel``,
     ``KERNEL_ARM_CANCELLER``: ``arm_canceller_kernel``, ``KERNEL_ASMC``: ``asmc_chain_kernel``,
     ``KERNEL_ASMC_TORQUE``: ``asmc_torque_kernel``; they share ``CompiledStep``'s signature).
 
@@ -138,6 +136,11 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
     Returns ``(status, steps, index, k, t, applied_cmd)``: on a divergence, the period ``k`` that
     diverged and the engine clock before it.
     """
+    (k0, k1, every, nsteps, cstate, ints, blob, acc, command_index, internal_index, internal_log, r, full_state,
+     applied_cmd, mode, pos, neg, passive, vol, requested, applied, cmd_log, fes_log, addr, idx, params, state, torque,
+     tremor_torque, command_torque, h, t, out, limits, meas_log, qadr, qcols, sensor_ideal, sensor_every, sensor_delay,
+     noise, quantum, has_vol, vol_ff, vol_targets, vol_pos, vol_neg, vol_ints, vol_blob, vol_prev_k, vol_y_prev, vol_dy,
+     qadr_all, vol_log, has_stim, stim, stimulated) = args
     views = _engine_views(addr, idx)
     qpos, qvel, dadr = views[0], views[1], views[6]
     no_stimulation = np.zeros((0, passive.shape[1]))
@@ -181,12 +184,47 @@ def controller_periods(which, k0, k1, every, nsteps, cstate, ints, blob, acc, co
     return 0, 0, 0, k1, t, applied_cmd
 
 
+@kernel
+def predictor_periods(args):
+    """``_periods`` of ``predictor_kernel``."""
+    return _periods(KERNEL_PREDICTOR, args)
+
+
+@kernel
+def pid_periods(args):
+    """``_periods`` of ``pid_kernel``."""
+    return _periods(KERNEL_PID, args)
+
+
+@kernel
+def arm_canceller_periods(args):
+    """``_periods`` of ``arm_canceller_kernel``."""
+    return _periods(KERNEL_ARM_CANCELLER, args)
+
+
+@kernel
+def asmc_periods(args):
+    """``_periods`` of ``asmc_chain_kernel``."""
+    return _periods(KERNEL_ASMC, args)
+
+
+@kernel
+def asmc_torque_periods(args):
+    """``_periods`` of ``asmc_torque_kernel``."""
+    return _periods(KERNEL_ASMC_TORQUE, args)
+
+
+def _packed(loop: Callable) -> Callable:
+    """``loop`` called with its arguments as the runner passes them, one by one."""
+    return lambda *args: loop(args)
+
+
 #: Controller kernel -> its compiled loop.
-LOOPS: dict[Callable, Callable] = {predictor_kernel: functools.partial(controller_periods, KERNEL_PREDICTOR),
-                                   pid_kernel: functools.partial(controller_periods, KERNEL_PID),
-                                   arm_canceller_kernel: functools.partial(controller_periods, KERNEL_ARM_CANCELLER),
-                                   asmc_chain_kernel: functools.partial(controller_periods, KERNEL_ASMC),
-                                   asmc_torque_kernel: functools.partial(controller_periods, KERNEL_ASMC_TORQUE)}
+LOOPS: dict[Callable, Callable] = {predictor_kernel: _packed(predictor_periods),
+                                   pid_kernel: _packed(pid_periods),
+                                   arm_canceller_kernel: _packed(arm_canceller_periods),
+                                   asmc_chain_kernel: _packed(asmc_periods),
+                                   asmc_torque_kernel: _packed(asmc_torque_periods)}
 
 
 def compiled_loop(kernel: Callable) -> Callable | None:

@@ -1,5 +1,6 @@
-"""One compiled specialisation per kernel on the main job's path (issue 17, bar 5: a cold start
-compiles every specialisation, ~20 s for the predictor's kernel alone here).
+"""One compiled specialisation per kernel on the main job's path, and nothing it does not use
+(issue 17, bar 5: a cold start compiles every specialisation, ~20 s for the predictor's kernel
+alone here).
 
 The Python loop's first period and the compiled loop call the same kernels; a flag passed as a
 literal from compiled code (``True`` rather than a run-time bool) would type the call differently
@@ -19,9 +20,12 @@ ROOT = Path(__file__).resolve().parents[3]
 SCRIPT = """
 import json, sys
 sys.path.insert(0, sys.argv[1])
+from fes_bench.controllers.arm_canceller import arm_canceller_kernel
+from fes_bench.controllers.asmc import asmc_chain_kernel, asmc_torque_kernel
 from fes_bench.controllers.pid import pid_kernel
 from fes_bench.controllers.predictor import predictor_kernel
 from fes_bench.plant.engine import advance_steps
+from fes_bench.run import compiled_loops as loops
 from fes_bench.run.kernels import combine_advance
 from fes_bench.run.load import load_protocol
 from fes_bench.run.protocol_run import run_protocol
@@ -30,43 +34,25 @@ for variant in (None, "pid"):
     protocol = load_protocol(sys.argv[1] + "/protocols/tremor_postural_elbow.yaml", ["simulation.duration=0.2"], variant)
     run_protocol(protocol)  # the first period on the Python path, the others in the compiled loop; the twin
 print(json.dumps({k.__name__: [str(s) for s in k.signatures]
-                  for k in (predictor_kernel, pid_kernel, combine_advance, advance_steps)}))
+                  for k in (predictor_kernel, pid_kernel, combine_advance, advance_steps, arm_canceller_kernel,
+                            asmc_chain_kernel, asmc_torque_kernel, loops.predictor_periods, loops.pid_periods,
+                            loops.arm_canceller_periods, loops.asmc_periods, loops.asmc_torque_periods)}))
 """
 
 
 def test_the_compiled_loop_reuses_the_python_paths_specialisations() -> None:
+    """In a fresh process, the predictor and the PID runs (each with its twin) compile one
+    specialisation of each kernel they use, the same the Python path's first period compiled, and
+    their own controller's loop once; no other controller's kernel or loop is compiled (each loop
+    inlines the one body with its kernel's branch alone: a cold start compiles only what the run
+    uses)."""
     out = subprocess.run([sys.executable, "-c", SCRIPT, str(ROOT)], capture_output=True, text=True, cwd=ROOT,
                          timeout=1200, env={**os.environ, "MUJOCO_GL": "egl"})
     assert out.returncode == 0, out.stderr
     signatures = json.loads(out.stdout.strip().splitlines()[-1])
-    assert {name: len(s) for name, s in signatures.items()} == dict.fromkeys(signatures, 1), signatures
+    used = ("predictor_kernel", "pid_kernel", "combine_advance", "advance_steps", "predictor_periods", "pid_periods")
+    assert {name: len(s) for name, s in signatures.items()} == {name: int(name in used) for name in signatures}, signatures
     assert all("Literal" not in s for sigs in signatures.values() for s in sigs), signatures
-
-
-def test_one_compiled_loop_specialisation_for_every_controller(monkeypatch) -> None:
-    """The controllers' compiled loop gets arguments of the same numba types from the predictor
-    and the PID (read-only constants both): it compiles once (~20 s cold here), not per controller."""
-    import numba
-
-    from fes_bench.controllers.pid import pid_kernel
-    from fes_bench.controllers.predictor import predictor_kernel
-    from fes_bench.run import compiled_loops
-    from fes_bench.run.load import load_protocol
-    from fes_bench.run.protocol_run import run_protocol
-
-    types = {}
-    for name, kernel in (("predictor", predictor_kernel), ("pid", pid_kernel)):
-        loop = compiled_loops.LOOPS[kernel]
-
-        def capture(*args, loop=loop, name=name):
-            types.setdefault(name, tuple(numba.typeof(a) for a in args))
-            return loop(*args)
-
-        monkeypatch.setitem(compiled_loops.LOOPS, kernel, capture)
-        protocol = load_protocol(ROOT / "protocols" / "tremor_postural_elbow.yaml", ["simulation.duration=0.05"], name)
-        run_protocol(protocol)
-    assert set(types) == {"predictor", "pid"}
-    assert [i for i, (a, b) in enumerate(zip(*types.values())) if a != b] == []
 
 
 def test_kernels_compiled_during_the_loop_count_as_set_up(monkeypatch) -> None:

@@ -1,5 +1,5 @@
 """The whole-arm canceller on the runner's compiled path (issue 17): the compiled loop
-(``controller_periods`` with ``arm_canceller_kernel``) and the Python loop (``compute`` every
+(``arm_canceller_periods`` with ``arm_canceller_kernel``) and the Python loop (``compute`` every
 period, which runs the same kernel) give identical results bit for bit, on both whole-arm
 tremor protocols (a noisy sensor, the voluntary drive with its delayed posture loop; the kinetic
 one's moving reference exercises the reference's rate and the posture grid's interpolation) and

@@ -1,5 +1,5 @@
 """The chapter-2 ASMC controllers on the runner's compiled path (issue 17): the compiled loop
-(``controller_periods`` with ``asmc_chain_kernel`` or ``asmc_torque_kernel``, the full-state
+(``asmc_periods`` / ``asmc_torque_periods`` with ``asmc_chain_kernel`` or ``asmc_torque_kernel``, the full-state
 observation packed by ``full_observation``, the chain's nominal geometry through MuJoCo's C
 functions) and the Python loop (``compute`` every period, the geometry from ``MomentArms.at``)
 give identical results bit for bit, on every shipped ASMC protocol: the chain on both joints and

@@ -1,4 +1,4 @@
-"""The PID on the runner's compiled path (issue 17): the compiled loop (``controller_periods`` with ``pid_kernel``) and the
+"""The PID on the runner's compiled path (issue 17): the compiled loop (``pid_periods`` with ``pid_kernel``) and the
 Python loop (``compute`` every period) give identical results bit for bit, and ``pid_kernel``
 is the NumPy PID it replaced, bit for bit.
 
