@@ -14,12 +14,13 @@ import cmath
 import dataclasses
 import math
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import pytest
 
-from fes_bench.controllers.arm_canceller import (ArmCancellerDesign, ArmCancellerParams, arm_canceller_step,
-                                                 initial_state, path_matrix)
+from fes_bench.controllers.arm_canceller import (ArmCancellerDesign, ArmCancellerParams, ArmCancellerState,
+                                                 arm_canceller_step, initial_state, path_matrix)
 from fes_bench.controllers.torque_distribution import least_effort_line
 from fes_bench.plant.build import build_engine
 from fes_bench.run.load import load_protocol
@@ -102,18 +103,24 @@ def test_wflc_locks_onto_the_tremor_frequency() -> None:
     assert all(abs(c) < 1e-6 for c in st.c)  # adaptation_time 1e12: frozen
 
 
-def _phasor_plant(d: ArmCancellerDesign, g: np.ndarray, tremor: np.ndarray, seconds: float,
-                  ) -> tuple[np.ndarray, list[float]]:
-    """Run the canceller on the phasor plant ``y = r + Re((D + G C) e^{j phi})``; returns the final
-    residual phasor ``D + G C`` and its norm every 0.5 s."""
+def _phasor_states(d: ArmCancellerDesign, g: np.ndarray, tremor: np.ndarray, steps: int
+                   ) -> Iterator[tuple[int, np.ndarray, ArmCancellerState]]:
+    """The canceller on the phasor plant ``y = r + Re((D + G C) e^{j phi})``: per sample ``k``, the
+    residual phasor ``D + G C`` it measured and its state after the sample."""
     st = initial_state(d, R)
-    norms = []
-    for k in range(int(seconds / DT)):
-        t = k * DT
+    for k in range(steps):
         residual = tremor + g @ np.array(st.c)
         rot = cmath.exp(1j * st.phase)
         y = tuple(R[i] + (residual[i] * rot).real for i in range(2))
-        st, _ = arm_canceller_step(d, st, y=y, r=R, rdot=ZERO, t=t)
+        st, _ = arm_canceller_step(d, st, y=y, r=R, rdot=ZERO, t=k * DT)
+        yield k, residual, st
+
+
+def _phasor_plant(d: ArmCancellerDesign, g: np.ndarray, tremor: np.ndarray, seconds: float,
+                  ) -> tuple[np.ndarray, list[float]]:
+    """``_phasor_states`` for ``seconds``: the final residual phasor ``D + G C`` and its norm every 0.5 s."""
+    norms = []
+    for k, residual, st in _phasor_states(d, g, tremor, int(seconds / DT)):
         if k % 500 == 0:
             norms.append(float(np.linalg.norm(residual)))
     return tremor + g @ np.array(st.c), norms
@@ -193,13 +200,8 @@ def test_the_cancelling_line_holds_and_reaches_its_optimum() -> None:
                            path_phase_deg=(tuple(np.degrees(np.angle(rank_one)).ravel()),) * 2)
     d = ArmCancellerDesign.from_params(p, DT, 2)
     tremor = np.array([0.0017 * cmath.exp(0.4j), 0.017 * cmath.exp(-1.1j)])
-    st = initial_state(d, R)
     normal = np.array([-d_line[1], d_line[0]])
-    for k in range(3000):
-        residual = tremor + g @ np.array(st.c)
-        rot = cmath.exp(1j * st.phase)
-        y = tuple(R[i] + (residual[i] * rot).real for i in range(2))
-        st, _ = arm_canceller_step(d, st, y=y, r=R, rdot=ZERO, t=k * DT)
+    for k, _, st in _phasor_states(d, g, tremor, 3000):
         c = np.array(st.c)
         assert abs(normal @ c) <= 1e-12 * (1.0 + np.abs(c).max()), (k, c)
     final = tremor + g @ np.array(st.c)
@@ -213,13 +215,8 @@ def test_the_cancelling_line_holds_and_reaches_its_optimum() -> None:
     free = ArmCancellerDesign.from_params(ArmCancellerParams(start_time=0.0, initial_frequency_hz=5.0,
                                                              frequency_time=1e9), DT, 2)
     for design, on_line in ((projected, True), (free, False)):
-        st = initial_state(design, R)
         off = 0.0
-        for k in range(1000):
-            residual = tremor + g @ np.array(st.c)
-            rot = cmath.exp(1j * st.phase)
-            y = tuple(R[i] + (residual[i] * rot).real for i in range(2))
-            st, _ = arm_canceller_step(design, st, y=y, r=R, rdot=ZERO, t=k * DT)
+        for _, _, st in _phasor_states(design, g, tremor, 1000):
             c = np.array(st.c)
             off = max(off, abs(normal @ c) / (1e-30 + np.abs(c).max()))
         assert (off <= 1e-12) if on_line else (off > 0.1), (on_line, off)
