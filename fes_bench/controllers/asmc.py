@@ -430,6 +430,29 @@ def asmc_step(
     return AsmcOutput(u, s, AsmcState(k_new, big_new, u, d_new), bool(fallback))
 
 
+@kernel
+def _asmc_sample(
+    arm: np.ndarray, q: np.ndarray, qd: np.ndarray, free: np.ndarray, r: np.ndarray, rd: np.ndarray,
+    rdd: np.ndarray, gains: np.ndarray, big_k_min: np.ndarray, big_k_max: np.ndarray, k_hat: np.ndarray,
+    big_k_hat: np.ndarray, u_prev: np.ndarray, d_hat: np.ndarray, dead_zone: bool, dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """The ASMC's sample shared by the chain and the torque controller: eq. 2.1's drift ``f`` and
+    gain ``g`` at ``q``, ``qd`` (both model joints) for the controlled joints ``free``, their errors
+    against ``r``, ``rd``, then ``_asmc_update``. Returns ``(g, u, s, k_new, big_k_new, d_new,
+    fallback)``."""
+    nj = free.shape[0]
+    f, g = _reduced_drift_and_gain(arm, q, qd, free)
+    e = np.empty(nj)
+    edot = np.empty(nj)
+    for j in range(nj):
+        e[j] = q[free[j]] - r[j]
+        edot[j] = qd[free[j]] - rd[j]
+    u, s, k_new, big_new, d_new, fallback = _asmc_update(
+        f, g, e, edot, rdd, gains, big_k_min, big_k_max, k_hat, big_k_hat, u_prev, d_hat, dead_zone, dt
+    )
+    return g, u, s, k_new, big_new, d_new, fallback
+
+
 # --------------------------------------------------------------------------- the chain
 @kernel
 def chain_kernel(
@@ -456,14 +479,8 @@ def chain_kernel(
     """
     n_m = lmt.shape[0]
     nj = free.shape[0]
-    f, g = _reduced_drift_and_gain(arm, q, qd, free)
-    e = np.empty(nj)
-    edot = np.empty(nj)
-    for j in range(nj):
-        e[j] = q[free[j]] - r[j]
-        edot[j] = qd[free[j]] - rd[j]
-    u, s, k_new, big_new, d_new, fallback = _asmc_update(
-        f, g, e, edot, rdd, gains, big_k_min, big_k_max, k_hat, big_k_hat, u_prev, d_hat, dead_zone, dt
+    g, u, s, k_new, big_new, d_new, fallback = _asmc_sample(
+        arm, q, qd, free, r, rd, rdd, gains, big_k_min, big_k_max, k_hat, big_k_hat, u_prev, d_hat, dead_zone, dt
     )
     a = np.empty((nj, n_m))
     lmt_dot = np.empty(n_m)
@@ -614,14 +631,9 @@ def torque_period(z: np.ndarray, q: np.ndarray, qd: np.ndarray, r: np.ndarray, r
     bo = ints[_I_B:_I_B + _B_PARTS + 1]
     free = ints[_I_INDEX:_I_INDEX + n]
     ref_index = ints[_I_INDEX + 2 * n:_I_INDEX + 3 * n]
-    f, g = _reduced_drift_and_gain(blob[bo[_B_ARM]:bo[_B_ARM + 1]], q, qd, free)
-    e = np.empty(n)
-    edot = np.empty(n)
-    for j in range(n):
-        e[j] = q[free[j]] - r[j]
-        edot[j] = qd[free[j]] - rd[j]
-    u, s, k_new, big_new, d_new, fallback = _asmc_update(
-        f, g, e, edot, rdd, blob[bo[_B_GAINS]:bo[_B_GAINS + 1]].reshape((n, 10)),
+    _, u, s, k_new, big_new, d_new, fallback = _asmc_sample(
+        blob[bo[_B_ARM]:bo[_B_ARM + 1]], q, qd, free, r, rd, rdd,
+        blob[bo[_B_GAINS]:bo[_B_GAINS + 1]].reshape((n, 10)),
         blob[bo[_B_BIG_K_MIN]:bo[_B_BIG_K_MIN + 1]].reshape((n, n)),
         blob[bo[_B_BIG_K_MAX]:bo[_B_BIG_K_MAX + 1]].reshape((n, n)), z[zo[_Z_K]:zo[_Z_K + 1]],
         z[zo[_Z_BIG_K]:zo[_Z_BIG_K + 1]].reshape((n, n)), z[zo[_Z_U_PREV]:zo[_Z_U_PREV + 1]],
@@ -684,7 +696,8 @@ def chain_period(
     bs_out = np.empty((m, 6))
     flags = np.empty(m, dtype=np.int64)
     u, s, k_new, big_new, d_new, u_next, fallback, status, forces, iterations = chain_kernel(
-        blob[bo[_B_ARM]:bo[_B_ARM + 1]], q, qd, free, r, rd, rdd, blob[bo[_B_GAINS]:bo[_B_GAINS + 1]].reshape((n, 10)),
+        blob[bo[_B_ARM]:bo[_B_ARM + 1]], q, qd, free, r, rd, rdd,
+        blob[bo[_B_GAINS]:bo[_B_GAINS + 1]].reshape((n, 10)),
         blob[bo[_B_BIG_K_MIN]:bo[_B_BIG_K_MIN + 1]].reshape((n, n)),
         blob[bo[_B_BIG_K_MAX]:bo[_B_BIG_K_MAX + 1]].reshape((n, n)), ints[_I_DEAD_ZONE] != 0,
         z[zo[_Z_K]:zo[_Z_K + 1]], z[zo[_Z_BIG_K]:zo[_Z_BIG_K + 1]].reshape((n, n)),
