@@ -37,6 +37,7 @@ from fes_bench.controllers import CONTROLLERS
 from fes_bench.controllers.arm_canceller import ArmCanceller
 from fes_bench.controllers.torque_distribution import least_effort_line
 from fes_bench.plant.build import build_engine
+from fes_bench.protocol.spec import read_yaml, select_variant
 from fes_bench.run.load import protocol_from_tree
 from fes_bench.run.runner import make_controller
 
@@ -58,12 +59,18 @@ class _Probe(ArmCanceller):
         return direction * (gain * amplitude * math.sin(2.0 * math.pi * frequency * (t + self.context.sample_time)))
 
 
-def _tree(path: Path, variant: str | None) -> dict:
-    tree = yaml.safe_load(path.read_text())
-    variants = tree.pop("variants", {}) or {}
+def _protocol_tree(path: Path, variant: str | None) -> dict:
+    """The protocol file's tree, ``variant`` merged in, without its ``variants``."""
+    tree = read_yaml(path)
     if variant:
-        for key, value in variants[variant].items():
-            tree[key] = value
+        tree = select_variant(tree, variant, str(path))
+    tree.pop("variants", None)
+    return tree
+
+
+def _tree(path: Path, variant: str | None) -> dict:
+    """The protocol's tree for a probe run: no tremor, the probe canceller, its phasors frozen."""
+    tree = _protocol_tree(path, variant)
     if tree["controller"]["name"] != "arm_canceller":
         raise SystemExit(f"{path}: the controller (variant {variant}) is {tree['controller']['name']!r}, "
                          "not arm_canceller")
@@ -77,10 +84,7 @@ def _tree(path: Path, variant: str | None) -> dict:
 def held_activation(path: Path, *, variant: str | None, start: float) -> dict[str, float]:
     """Each muscle's mean activation (the patient's own: no FES) after ``start`` s of the protocol
     with its tremor, in Arm26's muscle order; the protocol's duration."""
-    tree = yaml.safe_load(path.read_text())
-    variants = tree.pop("variants", {}) or {}
-    if variant:
-        tree.update(variants[variant])
+    tree = _protocol_tree(path, variant)
     tree["controller"] = {"name": "none"}
     protocol = protocol_from_tree(tree, str(path), path.parent)
     df = fes_bench.run_protocol(protocol).timeseries
@@ -183,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     if _Probe.name not in CONTROLLERS:
         CONTROLLERS.add(_Probe.name, _Probe)
     held = None
-    if "stimulation" in yaml.safe_load(args.protocol.read_text()):
+    if "stimulation" in _protocol_tree(args.protocol, args.variant):
         held = held_activation(args.protocol, variant=args.variant, start=args.probe_start)
     cone = torque_cone(args.protocol, variant=args.variant, held=held)
     if cone is not None:
